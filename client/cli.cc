@@ -1,0 +1,403 @@
+#include "cli.h"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <optional>
+#include <set>
+
+#include "absl/status/statusor.h"
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "bench_command.h"
+#include "client.h"
+#include "google/protobuf/text_format.h"
+#include "mesh/mesh_io.h"
+#include "option_path.h"
+#include "progress.h"
+#include "result_json.h"
+#include "segment_command.h"
+#include "shapes/shapes.h"
+
+namespace blendseg::client {
+namespace {
+
+// UsageError is a command-line problem: exit 2.
+struct UsageError {
+  std::string message;
+};
+
+// ParsedArgs is a subcommand's command line split into flags and
+// positionals.
+struct ParsedArgs {
+  std::vector<std::string> positionals;
+  std::map<std::string, std::vector<std::string>> values;  // --flag VALUE (repeatable)
+  std::set<std::string> switches;                          // --flag
+
+  std::optional<std::string> Get(const std::string& flag) const {
+    const auto it = values.find(flag);
+    if (it == values.end() || it->second.empty()) return std::nullopt;
+    return it->second.back();
+  }
+  bool Has(const std::string& flag) const { return switches.count(flag) > 0; }
+};
+
+struct FlagSpec {
+  std::set<std::string> value_flags;
+  std::set<std::string> switch_flags;
+};
+
+std::optional<UsageError> Parse(const std::string& command, const std::vector<std::string>& args,
+                                const FlagSpec& spec, ParsedArgs* parsed) {
+  bool flags_done = false;
+  for (size_t i = 0; i < args.size(); ++i) {
+    const std::string& arg = args[i];
+    if (flags_done || arg.size() < 2 || arg[0] != '-' || arg == "-") {
+      parsed->positionals.push_back(arg);
+      continue;
+    }
+    if (arg == "--") {
+      flags_done = true;
+      continue;
+    }
+    std::string name = arg;
+    std::optional<std::string> inline_value;
+    if (const size_t eq = arg.find('='); eq != std::string::npos) {
+      name = arg.substr(0, eq);
+      inline_value = arg.substr(eq + 1);
+    }
+    if (spec.switch_flags.count(name) > 0) {
+      if (inline_value) return UsageError{absl::StrCat(name, " takes no value")};
+      parsed->switches.insert(name);
+      continue;
+    }
+    if (spec.value_flags.count(name) == 0) {
+      std::vector<std::string> known(spec.value_flags.begin(), spec.value_flags.end());
+      known.insert(known.end(), spec.switch_flags.begin(), spec.switch_flags.end());
+      return UsageError{absl::StrCat("unknown flag ", name, " for '", command, "'",
+                                     known.empty() ? "" : "; its flags are ",
+                                     absl::StrJoin(known, ", "))};
+    }
+    if (inline_value) {
+      parsed->values[name].push_back(*inline_value);
+    } else if (i + 1 < args.size()) {
+      parsed->values[name].push_back(args[++i]);
+    } else {
+      return UsageError{absl::StrCat(name, " needs a value")};
+    }
+  }
+  return std::nullopt;
+}
+
+// ConnectionFromArgs reads --server, --timeout and --lb.
+std::optional<UsageError> ConnectionFromArgs(const ParsedArgs& a, ConnectionOptions* c) {
+  if (auto server = a.Get("--server")) {
+    if (server->empty()) return UsageError{"--server needs HOST:PORT"};
+    c->target = *server;
+  }
+  if (auto timeout = a.Get("--timeout")) {
+    double seconds = 0;
+    if (!absl::SimpleAtod(*timeout, &seconds) || !std::isfinite(seconds) || seconds <= 0 ||
+        seconds > 1e7) {
+      return UsageError{absl::StrCat("--timeout must be a number of seconds > 0, got '", *timeout,
+                                     "'")};
+    }
+    c->timeout = std::chrono::milliseconds(static_cast<int64_t>(std::ceil(seconds * 1000)));
+  }
+  if (auto lb = a.Get("--lb")) {
+    if (*lb != "round_robin" && *lb != "pick_first") {
+      return UsageError{absl::StrCat("--lb must be round_robin or pick_first, got '", *lb, "'")};
+    }
+    c->lb_policy = *lb;
+  }
+  return std::nullopt;
+}
+
+std::optional<UsageError> QuantizationFromArgs(const ParsedArgs& a, int* bits) {
+  if (auto q = a.Get("--quantization-bits")) {
+    if (!absl::SimpleAtoi(*q, bits) || *bits < 0 || *bits > 30) {
+      return UsageError{
+          absl::StrCat("--quantization-bits must be 0 (lossless) or 1..30, got '", *q, "'")};
+    }
+  }
+  return std::nullopt;
+}
+
+std::optional<UsageError> OptionsFromArgs(const ParsedArgs& a, v1::SegmentOptions* options) {
+  const auto it = a.values.find("--option");
+  if (it == a.values.end()) return std::nullopt;
+  for (const std::string& assignment : it->second) {
+    if (const absl::Status s = SetOptionByPath(options, assignment); !s.ok()) {
+      return UsageError{std::string(s.message())};
+    }
+  }
+  return std::nullopt;
+}
+
+const std::set<std::string> kConnectionFlags = {"--server", "--timeout", "--lb"};
+
+FlagSpec WithConnection(FlagSpec spec) {
+  spec.value_flags.insert(kConnectionFlags.begin(), kConnectionFlags.end());
+  return spec;
+}
+
+int ReportUsage(const CliStreams& s, const UsageError& e) {
+  s.err << "error: " << e.message << "\nrun 'blendseg help' for usage\n";
+  return kExitUsage;
+}
+
+int ReportFailure(const CliStreams& s, const absl::Status& status) {
+  s.err << FormatError(status) << '\n';
+  return kExitFailure;
+}
+
+int CmdSegment(const std::vector<std::string>& args, const CliStreams& s) {
+  ParsedArgs a;
+  const FlagSpec spec = WithConnection(
+      {{"--out", "--option", "--quantization-bits"}, {"--face-initial-class", "--face-curvature"}});
+  if (auto e = Parse("segment", args, spec, &a)) return ReportUsage(s, *e);
+  if (a.positionals.size() != 1) {
+    return ReportUsage(s, {"segment needs exactly one INPUT mesh file"});
+  }
+  SegmentCommandOptions options;
+  options.input = a.positionals[0];
+  const auto out = a.Get("--out");
+  if (!out || out->empty()) return ReportUsage(s, {"segment needs --out DIR"});
+  options.out_dir = *out;
+  options.face_initial_class = a.Has("--face-initial-class");
+  options.face_curvature = a.Has("--face-curvature");
+  if (auto e = ConnectionFromArgs(a, &options.connection)) return ReportUsage(s, *e);
+  if (auto e = QuantizationFromArgs(a, &options.quantization_bits)) return ReportUsage(s, *e);
+  if (auto e = OptionsFromArgs(a, &options.options)) return ReportUsage(s, *e);
+
+  ProgressDisplay display(s.err, s.err_is_terminal);
+  absl::StatusOr<SegmentCommandResult> result = RunSegmentCommand(
+      options, [&display](const v1::Progress& p) { display.OnProgress(p); });
+  display.Finish();
+  if (!result.ok()) return ReportFailure(s, result.status());
+  PrintSegmentSummary(s.out, *result);
+  return kExitOk;
+}
+
+int CmdInfo(const std::vector<std::string>& args, const CliStreams& s) {
+  ParsedArgs a;
+  if (auto e = Parse("info", args, WithConnection({{}, {"--textproto"}}), &a)) {
+    return ReportUsage(s, *e);
+  }
+  if (!a.positionals.empty()) return ReportUsage(s, {"info takes no positional arguments"});
+  ConnectionOptions connection;
+  if (auto e = ConnectionFromArgs(a, &connection)) return ReportUsage(s, *e);
+  absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(connection);
+  if (!client.ok()) return ReportFailure(s, client.status());
+  absl::StatusOr<v1::GetServerInfoResponse> info = (*client)->GetServerInfo();
+  if (!info.ok()) return ReportFailure(s, info.status());
+  if (a.Has("--textproto")) {
+    std::string text;
+    google::protobuf::TextFormat::PrintToString(*info, &text);
+    s.out << text;
+    return kExitOk;
+  }
+  const v1::ServerLimits& l = info->limits();
+  s.out << "server    " << connection.target << '\n'
+        << "version   " << info->version() << '\n'
+        << "limits    max_message_bytes=" << l.max_message_bytes() << " max_faces=" << l.max_faces()
+        << " workers=" << l.workers() << " max_queue=" << l.max_queue() << '\n';
+  std::vector<std::string> stages;
+  for (const int stage : info->stages()) stages.push_back(StageKey(static_cast<v1::Stage>(stage)));
+  s.out << "stages    " << absl::StrJoin(stages, ", ") << '\n'
+        << "default options (set with --option NAME=VALUE):\n";
+  for (const OptionValue& v : ListOptionValues(info->default_options())) {
+    s.out << "  " << v.path << " = " << v.value << '\n';
+  }
+  return kExitOk;
+}
+
+int CmdHealth(const std::vector<std::string>& args, const CliStreams& s) {
+  ParsedArgs a;
+  if (auto e = Parse("health", args, WithConnection({{"--service"}, {}}), &a)) {
+    return ReportUsage(s, *e);
+  }
+  if (!a.positionals.empty()) return ReportUsage(s, {"health takes no positional arguments"});
+  ConnectionOptions connection;
+  if (auto e = ConnectionFromArgs(a, &connection)) return ReportUsage(s, *e);
+  absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(connection);
+  if (!client.ok()) return ReportFailure(s, client.status());
+  const absl::Status status = (*client)->CheckHealth(a.Get("--service").value_or(""));
+  if (!status.ok()) {
+    s.out << connection.target << ": NOT SERVING (" << absl::StatusCodeToString(status.code())
+          << ": " << status.message() << ")\n";
+    return kExitFailure;
+  }
+  s.out << connection.target << ": SERVING\n";
+  return kExitOk;
+}
+
+int CmdSample(const std::vector<std::string>& args, const CliStreams& s) {
+  ParsedArgs a;
+  if (auto e = Parse("sample", args, {{"--radius", "--edge-length", "--size"}, {}}, &a)) {
+    return ReportUsage(s, *e);
+  }
+  if (a.positionals.size() != 1) return ReportUsage(s, {"sample needs exactly one OUT file"});
+  const std::string path = a.positionals[0];
+  RoundedBoxSpec spec;
+  if (auto v = a.Get("--radius")) {
+    if (!absl::SimpleAtod(*v, &spec.radius) || !std::isfinite(spec.radius) || spec.radius < 0) {
+      return ReportUsage(s, {absl::StrCat("--radius must be a number >= 0, got '", *v, "'")});
+    }
+  }
+  if (auto v = a.Get("--edge-length")) {
+    if (!absl::SimpleAtod(*v, &spec.edge_length) || !std::isfinite(spec.edge_length) ||
+        spec.edge_length <= 0) {
+      return ReportUsage(s, {absl::StrCat("--edge-length must be a number > 0, got '", *v, "'")});
+    }
+  }
+  if (auto v = a.Get("--size")) {
+    const std::vector<std::string> parts = absl::StrSplit(*v, ',');
+    bool ok = parts.size() == 3;
+    for (int i = 0; ok && i < 3; ++i) {
+      ok = absl::SimpleAtod(parts[i], &spec.size[i]) && std::isfinite(spec.size[i]) &&
+           spec.size[i] > 0;
+    }
+    if (!ok) return ReportUsage(s, {absl::StrCat("--size must be X,Y,Z (> 0), got '", *v, "'")});
+  }
+  for (int i = 0; i < 3; ++i) {
+    if (!(spec.size[i] > 2 * spec.radius)) {
+      return ReportUsage(s, {absl::StrCat("--size must exceed 2 * radius (", 2 * spec.radius,
+                                          ") along every axis")});
+    }
+  }
+  // Rough face count: two triangles per edge_length^2 of surface.
+  const Eigen::Vector3d& d = spec.size;
+  const double area = 2 * (d.x() * d.y() + d.y() * d.z() + d.x() * d.z());
+  if (area / (spec.edge_length * spec.edge_length) * 2 > 20e6) {
+    return ReportUsage(s, {"--edge-length is too small: the sample would have over 20M faces"});
+  }
+
+  const LabelledMesh sample = MakeRoundedBox(spec);
+  absl::Status status;
+  if (absl::EndsWithIgnoreCase(path, ".ply")) {
+    PlyFaceProperties props;
+    std::vector<int32_t> cls(sample.face_patch.size());
+    for (size_t f = 0; f < cls.size(); ++f) {
+      const int32_t id = sample.face_patch[f];
+      cls[f] = id >= 0 && static_cast<size_t>(id) < sample.patch_class.size()
+                   ? static_cast<int32_t>(sample.patch_class[static_cast<size_t>(id)])
+                   : 0;
+    }
+    props.int_properties.emplace_back("patch", sample.face_patch);
+    props.int_properties.emplace_back("class", std::move(cls));
+    status = WritePlyFile(path, sample.mesh, props);
+  } else {
+    status = WriteMeshFile(path, sample.mesh);
+  }
+  if (!status.ok()) return ReportFailure(s, status);
+  s.out << "wrote " << path << ": rounded box " << spec.size.x() << " x " << spec.size.y() << " x "
+        << spec.size.z() << ", fillet radius " << spec.radius << ", "
+        << sample.mesh.num_faces() << " faces, " << sample.mesh.num_vertices() << " vertices, "
+        << sample.patch_class.size() << " true patches\n";
+  return kExitOk;
+}
+
+int CmdBench(const std::vector<std::string>& args, const CliStreams& s) {
+  ParsedArgs a;
+  const FlagSpec spec =
+      WithConnection({{"--repeat", "--json", "--option", "--quantization-bits"}, {}});
+  if (auto e = Parse("bench", args, spec, &a)) return ReportUsage(s, *e);
+  BenchOptions options;
+  options.inputs = a.positionals;
+  if (options.inputs.empty()) return ReportUsage(s, {"bench needs at least one INPUT mesh file"});
+  if (auto v = a.Get("--repeat")) {
+    if (!absl::SimpleAtoi(*v, &options.repeat) || options.repeat < 1 || options.repeat > 1000) {
+      return ReportUsage(s, {absl::StrCat("--repeat must be 1..1000, got '", *v, "'")});
+    }
+  }
+  if (auto e = ConnectionFromArgs(a, &options.connection)) return ReportUsage(s, *e);
+  if (auto e = QuantizationFromArgs(a, &options.quantization_bits)) return ReportUsage(s, *e);
+  if (auto e = OptionsFromArgs(a, &options.options)) return ReportUsage(s, *e);
+
+  absl::StatusOr<std::vector<BenchRow>> rows = RunBench(options, &s.err);
+  if (!rows.ok()) return ReportFailure(s, rows.status());
+  PrintBenchTable(s.out, *rows, options.repeat);
+  if (auto json = a.Get("--json")) {
+    if (const absl::Status st = WriteBenchJson(*json, options, *rows); !st.ok()) {
+      return ReportFailure(s, st);
+    }
+    s.out << "wrote " << *json << '\n';
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+std::string FormatError(const absl::Status& status) {
+  return absl::StrCat("error: ", absl::StatusCodeToString(status.code()), ": ", status.message());
+}
+
+std::string UsageText() {
+  return R"(blendseg: client of the blendseg segmentation service
+
+usage:
+  blendseg segment INPUT --out DIR [--server HOST:PORT] [--option NAME=VALUE ...]
+                   [--timeout S] [--lb round_robin|pick_first] [--quantization-bits N]
+                   [--face-initial-class] [--face-curvature]
+      Segment one mesh (.ply .obj .off .stl .drc) and write DIR/result.json and
+      DIR/segmentation.ply (input faces coloured by patch). Face i of the results
+      is face i of INPUT. --quantization-bits: Draco position bits, default 16,
+      0 = lossless. --option sets a SegmentOptions field by its dotted path,
+      e.g. --option initial_labelling.sigma1=0.25 (see 'blendseg info').
+  blendseg info [--server HOST:PORT] [--textproto]
+      Server version, limits, stages and the default value of every option.
+  blendseg health [--server HOST:PORT] [--service NAME]
+      Exit 0 when the server reports SERVING, else print the state and exit 1.
+  blendseg sample OUT [--size X,Y,Z] [--radius R] [--edge-length L]
+      Write the sample part: a 100 x 60 x 40 box with r = 6 fillets (PLY with int
+      face properties patch and class = the true segmentation).
+  blendseg bench INPUT... [--server HOST:PORT] [--repeat N] [--json OUT]
+                 [--option NAME=VALUE ...] [--quantization-bits N]
+      Segment each input N times (default 3) and print the median per-stage
+      server time, client end-to-end time and faces/second.
+  blendseg help | version
+
+common flags: --server (default 127.0.0.1:50051), --timeout seconds per call
+(default 600), --lb load-balancing policy for multi-address targets.
+exit status: 0 ok, 1 request or file error ("error: CODE: message"), 2 usage error.
+)";
+}
+
+int RunCli(const std::vector<std::string>& args, const CliStreams& streams) {
+  if (args.empty()) {
+    streams.err << UsageText();
+    return kExitUsage;
+  }
+  const std::string& command = args[0];
+  const std::vector<std::string> rest(args.begin() + 1, args.end());
+  for (const std::string& arg : rest) {
+    if (arg == "--help" || arg == "-h") {
+      streams.out << UsageText();
+      return kExitOk;
+    }
+  }
+  if (command == "help" || command == "--help" || command == "-h") {
+    streams.out << UsageText();
+    return kExitOk;
+  }
+  if (command == "version" || command == "--version") {
+    streams.out << "blendseg " << BLENDSEG_VERSION << '\n';
+    return kExitOk;
+  }
+  if (command == "segment") return CmdSegment(rest, streams);
+  if (command == "info") return CmdInfo(rest, streams);
+  if (command == "health") return CmdHealth(rest, streams);
+  if (command == "sample") return CmdSample(rest, streams);
+  if (command == "bench") return CmdBench(rest, streams);
+  return ReportUsage(streams,
+                     {absl::StrCat("unknown command '", command,
+                                   "'; commands are segment, info, health, sample, bench, help")});
+}
+
+}  // namespace blendseg::client

@@ -1,0 +1,84 @@
+// client.h: the reference client's connection to a blendseg server. The CLI
+// (main.cc) and the integration tests both drive the server through it.
+#ifndef BLENDSEG_CLIENT_CLIENT_H_
+#define BLENDSEG_CLIENT_CLIENT_H_
+
+#include <chrono>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "blendseg/v1/blendseg.grpc.pb.h"
+
+namespace blendseg::client {
+
+struct ConnectionOptions {
+  // gRPC target, e.g. "127.0.0.1:50051" or "dns:///blendseg:50051".
+  std::string target = "127.0.0.1:50051";
+  // Deadline of every call. Default 600 s.
+  std::chrono::milliseconds timeout{600'000};
+  // Largest message the client accepts. Default 256 MiB.
+  int max_message_bytes = 256 << 20;
+  // Load-balancing policy ("" = gRPC default pick_first, or "round_robin").
+  std::string lb_policy;
+};
+
+// SegmentReply is a whole Segment result, reassembled from its parts.
+struct SegmentReply {
+  v1::SegmentSummary summary;
+  std::vector<v1::Patch> patches;
+  std::vector<uint32_t> face_patch;          // summary.face_count entries
+  std::vector<uint32_t> face_initial_class;  // when requested
+  std::vector<float> face_k1, face_k2;       // when requested
+  std::vector<v1::Progress> progress;        // every progress event, in order
+  double wall_ms = 0;                        // as the client saw it
+};
+
+using ProgressHandler = std::function<void(const v1::Progress&)>;
+
+class Client {
+ public:
+  // Connect creates a channel (it does not wait for the server to be up).
+  static absl::StatusOr<std::unique_ptr<Client>> Connect(const ConnectionOptions& options);
+
+  // Segment sends `request`, calls `on_progress` for each progress event as
+  // it arrives, and returns the reassembled result. A non-OK gRPC status is
+  // returned as the absl::Status with the same code and message. A stream
+  // whose parts do not add up (missing summary, wrong face count, overlapping
+  // offsets) is INTERNAL.
+  absl::StatusOr<SegmentReply> Segment(const v1::SegmentRequest& request,
+                                       const ProgressHandler& on_progress = nullptr);
+
+  // SegmentWithContext is Segment with a caller-owned context, so that a
+  // test or a signal handler can TryCancel() it from another thread. The
+  // context's deadline is the caller's to set.
+  absl::StatusOr<SegmentReply> SegmentWithContext(grpc::ClientContext* context,
+                                                  const v1::SegmentRequest& request,
+                                                  const ProgressHandler& on_progress = nullptr);
+
+  absl::StatusOr<v1::GetServerInfoResponse> GetServerInfo();
+
+  // CheckHealth asks grpc.health.v1 for `service` ("" = the whole server)
+  // and returns OK only when it is SERVING; UNAVAILABLE with the reported
+  // state otherwise.
+  absl::Status CheckHealth(const std::string& service = "");
+
+  const ConnectionOptions& options() const { return options_; }
+
+ private:
+  Client(ConnectionOptions options, std::shared_ptr<grpc::Channel> channel);
+  ConnectionOptions options_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<v1::BlendSegService::Stub> stub_;
+};
+
+// FromGrpcStatus maps a grpc::Status to the absl::Status with the same code
+// and message.
+absl::Status FromGrpcStatus(const grpc::Status& status);
+
+}  // namespace blendseg::client
+
+#endif  // BLENDSEG_CLIENT_CLIENT_H_

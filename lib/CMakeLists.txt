@@ -1,0 +1,60 @@
+# The geometry library: no gRPC here. One target per stage; blendseg_lib
+# aggregates them. Include paths are relative to lib/ ("mesh/mesh.h").
+
+add_library(blendseg_common STATIC
+  common/cancel.cc
+  common/parallel.cc
+  common/stage.cc)
+target_include_directories(blendseg_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(blendseg_common PUBLIC absl::status absl::statusor absl::strings
+                      PRIVATE TBB::tbb)
+
+add_library(blendseg_mesh STATIC
+  mesh/mesh.cc
+  mesh/face_graph.cc
+  mesh/part_scale.cc
+  mesh/mesh_io.cc
+  mesh/draco_codec.cc
+  mesh/repair.cc)
+target_link_libraries(blendseg_mesh PUBLIC blendseg_common Eigen3::Eigen draco::draco
+                      absl::flat_hash_map absl::str_format PRIVATE CGAL::CGAL)
+
+add_library(blendseg_patches STATIC
+  patches/patch.cc
+  patches/components.cc)
+target_link_libraries(blendseg_patches PUBLIC blendseg_mesh)
+
+add_library(blendseg_shapes STATIC
+  shapes/shapes.cc)
+target_link_libraries(blendseg_shapes PUBLIC blendseg_mesh blendseg_patches)
+
+add_library(blendseg_curvature STATIC
+  curvature/curvature.cc)
+target_link_libraries(blendseg_curvature PUBLIC blendseg_mesh PRIVATE TBB::tbb)
+
+add_library(blendseg_labelling STATIC
+  labelling/initial_labelling.cc
+  labelling/mrf.cc)
+target_link_libraries(blendseg_labelling PUBLIC blendseg_curvature PRIVATE CGAL::CGAL)
+# Boost's max-flow, inlined through CGAL's alpha expansion, trips this at -O2.
+set_source_files_properties(labelling/mrf.cc PROPERTIES COMPILE_OPTIONS -Wno-maybe-uninitialized)
+
+add_library(blendseg_superfacets STATIC
+  superfacets/superfacets.cc)
+target_link_libraries(blendseg_superfacets PUBLIC blendseg_labelling blendseg_patches)
+
+add_library(blendseg_superfacet_labelling STATIC
+  labelling/superfacet_labelling.cc)
+target_link_libraries(blendseg_superfacet_labelling PUBLIC blendseg_superfacets blendseg_labelling)
+
+add_library(blendseg_fitting STATIC
+  fitting/plane_fit.cc)
+target_link_libraries(blendseg_fitting PUBLIC blendseg_mesh blendseg_patches)
+
+add_library(blendseg_pipeline STATIC
+  pipeline/segment.cc)
+target_link_libraries(blendseg_pipeline PUBLIC blendseg_fitting blendseg_patches blendseg_labelling
+                      blendseg_curvature blendseg_mesh)
+
+add_library(blendseg_lib INTERFACE)
+target_link_libraries(blendseg_lib INTERFACE blendseg_pipeline blendseg_shapes)

@@ -1,0 +1,183 @@
+// primitive_fit.h: orthogonal-distance fitting of planes, spheres, cylinders,
+// cones and tori to a point sample of a patch (paper section 4.3), with a
+// normal-based initialisation that works on partial patches (a fillet strip
+// of a few triangles, a 30 degree cap) and robust (Huber, then Tukey)
+// reweighting so that a few faces of a neighbouring surface do not bend the
+// fit.
+//
+// Method, per type (all of it in a local frame: origin at the weighted
+// centroid, unit = RMS radius of the points about it, so results do not
+// depend on units or pose):
+//  - plane: weighted PCA, iteratively reweighted.
+//  - sphere: Pratt's algebraic fit, and the point closest to all normal lines;
+//    the better one (median residual) is refined.
+//  - cylinder: axis = direction least spanned by the normals (smallest
+//    eigenvector of the weighted normal scatter), then a Pratt circle fit or
+//    the intersection of the normal lines in the plane orthogonal to it.
+//  - cone: the normals make a constant angle with the axis, so the axis is
+//    the normal of the plane best fitting the normal vectors (centred normal
+//    covariance; the cylinder axis is a second candidate), its position the
+//    point where the projected normal lines meet, the half angle from the
+//    mean normal.axis angle or from regressing radius on height.
+//  - torus: every normal line meets the axis; the axis is the line closest to
+//    all of them in the Pluecker sense (smallest eigenvectors of a 6x6
+//    scatter, with the pencil of the two smallest resolved by the Pluecker
+//    constraint), then the minor circle is fitted in the meridian half-plane.
+// Every initialisation is refined by Levenberg-Marquardt on the signed
+// orthogonal distances, inside an iteratively reweighted loop (weights =
+// sample weight x Huber/Tukey weight of residual / (1.4826 MAD)). Samples
+// larger than FitOptions::max_subsample are fitted on a deterministic
+// stratified subsample first and polished on the full sample, so the cost is
+// linear in the sample size.
+//
+// Degenerate limits. Some types contain others as limits, and a fit that runs
+// into such a limit is reported as FAILED_PRECONDITION, not as a primitive
+// with absurd parameters:
+//  - a sphere or cylinder whose radius, or a torus whose major radius, or a
+//    cone whose apex is more than max_size_ratio x the sample size away (a
+//    plane; a cylinder; a cone with half angle -> 0 is a cylinder);
+//  - a cone whose half angle is within 1 / max_size_ratio of 90 degrees (a
+//    plane);
+//  - a torus whose major radius is below min_torus_major_ratio x its minor
+//    radius (a sphere: R = 0 leaves the axis undetermined).
+// Samples that admit no surface at all (points all coincide or are collinear)
+// are INVALID_ARGUMENT. Near a limit the fitted types are close in rms: a
+// torus strip with R >> strip length is, within the noise, a cylinder along
+// the tube; a cylinder is a cone of tiny half angle or a torus of huge R. In
+// noise any more general type fits slightly better than the nested one, so
+// use SimplestAdequateFit() to choose a type, not the raw rms order.
+#ifndef BLENDSEG_FITTING_PRIMITIVE_FIT_H_
+#define BLENDSEG_FITTING_PRIMITIVE_FIT_H_
+
+#include <string_view>
+#include <variant>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "absl/status/statusor.h"
+#include "patches/patch.h"
+
+namespace blendseg {
+
+// FitSample: the points to fit. normals are unit surface normals at the
+// points (e.g. area-weighted vertex normals or face normals of the mesh;
+// noise is fine); they must be consistently oriented (all outward or all
+// inward) for the cone, and are normalised on input. They may be empty for
+// planes and spheres; the other types need them. weights are >= 0 (e.g. the
+// area a point stands for); empty means all 1. Points of weight 0 are
+// ignored, also in rms/max.
+struct FitSample {
+  std::vector<Eigen::Vector3d> points;
+  std::vector<Eigen::Vector3d> normals;
+  std::vector<double> weights;
+};
+
+// Ordered by number of parameters: 3, 4, 5, 6, 7.
+enum class PrimitiveType { kPlane, kSphere, kCylinder, kCone, kTorus };
+
+// "plane", "sphere", "cylinder", "cone", "torus".
+std::string_view PrimitiveTypeName(PrimitiveType type);
+
+// The fewest points (of positive weight) a type is fitted to: its number of
+// parameters (plane 3, sphere 4, cylinder 5, cone 6, torus 7).
+int MinimumSamplePoints(PrimitiveType type);
+
+// Whether fitting the type needs normals (cylinder, cone, torus).
+bool PrimitiveNeedsNormals(PrimitiveType type);
+
+enum class RobustLoss {
+  kLeastSquares,  // plain orthogonal least squares
+  kHuber,         // Huber weights, k = huber_k sigma
+  kTukey,         // two Huber rounds, then Tukey's biweight, c = tukey_c sigma
+};
+
+struct FitOptions {
+  RobustLoss loss = RobustLoss::kTukey;
+  double huber_k = 1.345;
+  double tukey_c = 4.685;
+  // Reweighting rounds of the refinement, and Levenberg-Marquardt iterations
+  // per round (caps; PrimitiveFit::converged says whether they sufficed).
+  int max_robust_rounds = 8;
+  int max_iterations = 50;
+  // Convergence: parameter step below tolerance x (1 + size of the primitive)
+  // in the local frame (unit = RMS radius of the sample).
+  double tolerance = 1e-10;
+  // Larger samples are first fitted on this many points (stratified by index,
+  // deterministic), then polished on all. 0 = always use every point.
+  int max_subsample = 2048;
+  // Degenerate limits, see the file comment.
+  double max_size_ratio = 1e4;
+  double min_torus_major_ratio = 1e-3;
+};
+
+using PrimitiveFitParams =
+    std::variant<PlaneParams, SphereParams, CylinderParams, ConeParams, TorusParams>;
+
+// PrimitiveFit: the fitted primitive in the sample's coordinates.
+//  - plane: point = weighted centroid, normal oriented along the sample's
+//    normals (as they are given: no flip), else sign canonical (see below);
+//  - sphere: centre, radius;
+//  - cylinder: axis_point = the axis point closest to the weighted centroid;
+//  - cone: apex, axis_dir from the apex into the nappe holding the sample;
+//  - torus: centre (on the axis, in the plane of the tube-centre circle).
+// Cylinder and torus axis_dir signs are canonical: the component of largest
+// magnitude is positive.
+struct PrimitiveFit {
+  PrimitiveType type = PrimitiveType::kPlane;
+  PrimitiveFitParams params;
+  // For sphere, cylinder, cone and torus: the sample's normals point, on
+  // weighted average, towards the centre / axis / tube-centre circle (a hole,
+  // a concave fillet). PrimitiveNormal follows it. Always false for planes and
+  // for samples without normals.
+  bool inward = false;
+  double rms = 0;  // sqrt(sum w d^2 / sum w), d = PrimitiveDistance
+  double max = 0;  // over points of positive weight
+  int iterations = 0;   // Levenberg-Marquardt steps (planes: PCA solves)
+  bool converged = false;
+};
+
+// FitPrimitive fits one type. INVALID_ARGUMENT: fewer points of positive
+// weight than MinimumSamplePoints(type); normals or weights neither empty nor
+// one per point; a non-finite coordinate, normal or weight; a zero normal; a
+// negative weight; no normals for a type that needs them; all points
+// coincident or collinear. FAILED_PRECONDITION: the fit reaches a degenerate
+// limit of the type (see the file comment), or no initialisation exists
+// (e.g. normals that do not vary, for a cylinder).
+absl::StatusOr<PrimitiveFit> FitPrimitive(const FitSample& sample, PrimitiveType type,
+                                          const FitOptions& options = {});
+
+// FitAllPrimitives fits every type the sample supports (enough points;
+// normals where needed) and returns those that fit (no FAILED_PRECONDITION),
+// sorted by rms, smallest first. Input errors that concern every type (sizes,
+// non-finite values, degenerate point sets, fewer than 3 points) are
+// returned as INVALID_ARGUMENT.
+absl::StatusOr<std::vector<PrimitiveFit>> FitAllPrimitives(const FitSample& sample,
+                                                           const FitOptions& options = {});
+
+// SimplestAdequateFit: among fits, the one of fewest parameters whose rms is
+// at most max(absolute_tolerance, (1 + relative_margin) x the smallest rms).
+// nullptr for an empty list. The pointer is into fits.
+const PrimitiveFit* SimplestAdequateFit(const std::vector<PrimitiveFit>& fits,
+                                        double relative_margin = 0.05,
+                                        double absolute_tolerance = 0);
+
+// PrimitiveDistance: unsigned distance from p to the surface, in closed form.
+// The cone is the single nappe (points behind the apex measure to the apex);
+// the torus is the full surface of revolution of the minor circle (both
+// meridian circles, so spindle tori are exact too).
+double PrimitiveDistance(const PrimitiveFit& fit, const Eigen::Vector3d& p);
+
+// PrimitiveNormal: unit normal of the surface at the foot point of p (the
+// closest surface point). Orientation: planes use the fitted normal; the
+// others point away from the centre / axis / tube-centre circle, reversed
+// when fit.inward. Where the foot point is not unique or the normal is
+// undefined (sphere centre, a point on a cylinder axis, a cone apex foot
+// point, the tube-centre circle) it returns the direction from the foot point
+// set's natural representative (e.g. (p - apex) / |p - apex| for the apex),
+// or an arbitrary unit vector orthogonal to the axis when p is on it.
+Eigen::Vector3d PrimitiveNormal(const PrimitiveFit& fit, const Eigen::Vector3d& p);
+
+}  // namespace blendseg
+
+#endif  // BLENDSEG_FITTING_PRIMITIVE_FIT_H_

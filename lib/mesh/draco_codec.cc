@@ -1,0 +1,226 @@
+// draco_codec.cc: Draco encoding and decoding of triangle meshes.
+//
+// The encoder builds the draco::Mesh itself: one point per mesh vertex, a
+// float32 POSITION attribute with identity point-to-value mapping, and the
+// faces in input order, so that sequential encoding keeps both orders
+// (TriangleSoupMeshBuilder would deduplicate and renumber the points).
+#include "mesh/draco_codec.h"
+
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <memory>
+#include <new>
+
+#include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
+#include "draco/attributes/geometry_attribute.h"
+#include "draco/attributes/point_attribute.h"
+#include "draco/compression/config/compression_shared.h"
+#include "draco/compression/decode.h"
+#include "draco/compression/encode.h"
+#include "draco/core/decoder_buffer.h"
+#include "draco/core/encoder_buffer.h"
+#include "draco/mesh/mesh.h"
+
+namespace blendseg {
+namespace {
+
+absl::Status CheckEncodable(const Mesh& mesh, const DracoEncodeOptions& options) {
+  if (mesh.faces.empty()) {
+    return absl::InvalidArgumentError("Draco encode: the mesh has no faces");
+  }
+  if (options.position_quantization_bits < 0 || options.position_quantization_bits > 30) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("Draco encode: position_quantization_bits is ",
+                     options.position_quantization_bits, "; expected 0 (lossless) or 1..30"));
+  }
+  if (options.compression_level < 0 || options.compression_level > 10) {
+    return absl::InvalidArgumentError(absl::StrCat("Draco encode: compression_level is ",
+                                                   options.compression_level,
+                                                   "; expected 0..10"));
+  }
+  const int64_t num_vertices = static_cast<int64_t>(mesh.positions.size());
+  if (num_vertices > std::numeric_limits<int32_t>::max()) {
+    return absl::InvalidArgumentError("Draco encode: more than 2^31-1 vertices");
+  }
+  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+    for (int k = 0; k < 3; ++k) {
+      const int64_t v = mesh.faces[f][k];
+      if (v < 0 || v >= num_vertices) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("Draco encode: face ", f, " corner ", k, " refers to vertex ", v,
+                         " but the mesh has ", num_vertices, " vertices"));
+      }
+    }
+  }
+  // Positions are stored as float32 (and quantised from float32), so each
+  // coordinate must be finite in float.
+  constexpr double kFloatMax = std::numeric_limits<float>::max();
+  for (size_t v = 0; v < mesh.positions.size(); ++v) {
+    for (int a = 0; a < 3; ++a) {
+      const double x = mesh.positions[v][a];
+      if (!std::isfinite(x) || std::fabs(x) > kFloatMax) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "Draco encode: vertex ", v, " has a coordinate (", x, ") that is not a finite float"));
+      }
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::string> Encode(const Mesh& mesh, const DracoEncodeOptions& options) {
+  const uint32_t num_vertices = static_cast<uint32_t>(mesh.positions.size());
+  draco::Mesh dmesh;
+  dmesh.set_num_points(num_vertices);
+  draco::GeometryAttribute position;
+  position.Init(draco::GeometryAttribute::POSITION, nullptr, 3, draco::DT_FLOAT32, false,
+                sizeof(float) * 3, 0);
+  const int att_id = dmesh.AddAttribute(position, /*identity_mapping=*/true, num_vertices);
+  draco::PointAttribute* attribute = dmesh.attribute(att_id);
+  if (attribute == nullptr) {
+    return absl::InternalError("Draco encode: could not add the position attribute");
+  }
+  for (uint32_t v = 0; v < num_vertices; ++v) {
+    const float xyz[3] = {static_cast<float>(mesh.positions[v].x()),
+                          static_cast<float>(mesh.positions[v].y()),
+                          static_cast<float>(mesh.positions[v].z())};
+    attribute->SetAttributeValue(draco::AttributeValueIndex(v), xyz);
+  }
+  dmesh.SetNumFaces(mesh.faces.size());
+  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+    const Triangle& t = mesh.faces[f];
+    dmesh.SetFace(draco::FaceIndex(static_cast<uint32_t>(f)),
+                  {draco::PointIndex(static_cast<uint32_t>(t[0])),
+                   draco::PointIndex(static_cast<uint32_t>(t[1])),
+                   draco::PointIndex(static_cast<uint32_t>(t[2]))});
+  }
+
+  draco::Encoder encoder;
+  encoder.SetEncodingMethod(options.preserve_order ? draco::MESH_SEQUENTIAL_ENCODING
+                                                   : draco::MESH_EDGEBREAKER_ENCODING);
+  // Draco's speed is the inverse of the compression level.
+  const int speed = 10 - options.compression_level;
+  encoder.SetSpeedOptions(speed, speed);
+  if (options.position_quantization_bits > 0) {
+    encoder.SetAttributeQuantization(draco::GeometryAttribute::POSITION,
+                                     options.position_quantization_bits);
+  }
+  draco::EncoderBuffer buffer;
+  const draco::Status status = encoder.EncodeMeshToBuffer(dmesh, &buffer);
+  if (!status.ok()) {
+    return absl::InternalError(
+        absl::StrCat("Draco encode failed: ", status.error_msg_string()));
+  }
+  return std::string(buffer.data(), buffer.size());
+}
+
+absl::StatusOr<Mesh> Decode(std::string_view bytes) {
+  if (bytes.empty()) return absl::InvalidArgumentError("Draco: the input is empty");
+  draco::DecoderBuffer header_buffer;
+  header_buffer.Init(bytes.data(), bytes.size());
+  const draco::StatusOr<draco::EncodedGeometryType> type =
+      draco::Decoder::GetEncodedGeometryType(&header_buffer);
+  if (!type.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("not a Draco file (", type.status().error_msg_string(), ")"));
+  }
+  if (type.value() == draco::POINT_CLOUD) {
+    return absl::InvalidArgumentError("Draco input is a point cloud, not a mesh");
+  }
+  if (type.value() != draco::TRIANGULAR_MESH) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("Draco: unknown encoded geometry type ", static_cast<int>(type.value())));
+  }
+
+  draco::DecoderBuffer buffer;
+  buffer.Init(bytes.data(), bytes.size());
+  draco::Decoder decoder;
+  draco::StatusOr<std::unique_ptr<draco::Mesh>> decoded = decoder.DecodeMeshFromBuffer(&buffer);
+  if (!decoded.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("Draco: corrupt or truncated mesh stream (",
+                                                   decoded.status().error_msg_string(), ")"));
+  }
+  const std::unique_ptr<draco::Mesh> dmesh = std::move(decoded).value();
+  if (dmesh == nullptr) {
+    return absl::InvalidArgumentError("Draco: the decoder returned no mesh");
+  }
+
+  const uint64_t num_points = dmesh->num_points();
+  if (num_points > static_cast<uint64_t>(std::numeric_limits<int32_t>::max())) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("Draco: ", num_points, " points is more than this decoder supports"));
+  }
+  const draco::PointAttribute* attribute =
+      dmesh->GetNamedAttribute(draco::GeometryAttribute::POSITION);
+  if (attribute == nullptr) {
+    return absl::InvalidArgumentError("Draco: the mesh has no position attribute");
+  }
+  if (attribute->num_components() != 3) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("Draco: the position attribute has ",
+                     static_cast<int>(attribute->num_components()), " components; 3 expected"));
+  }
+  if (!attribute->is_mapping_identity() && attribute->indices_map_size() < num_points) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("Draco: the position attribute maps ", attribute->indices_map_size(),
+                     " of ", num_points, " points"));
+  }
+
+  Mesh mesh;
+  mesh.positions.resize(num_points);
+  for (uint32_t p = 0; p < num_points; ++p) {
+    const draco::AttributeValueIndex value = attribute->mapped_index(draco::PointIndex(p));
+    if (value.value() >= attribute->size()) {
+      return absl::InvalidArgumentError(absl::StrCat("Draco: point ", p,
+                                                     " has position value ", value.value(),
+                                                     " of ", attribute->size()));
+    }
+    double xyz[3];
+    if (!attribute->ConvertValue<double>(value, 3, xyz)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("Draco: cannot read the position of point ", p));
+    }
+    mesh.positions[p] = Eigen::Vector3d(xyz[0], xyz[1], xyz[2]);
+  }
+
+  const uint64_t num_faces = dmesh->num_faces();
+  mesh.faces.resize(num_faces);
+  for (uint32_t f = 0; f < num_faces; ++f) {
+    const draco::Mesh::Face& face = dmesh->face(draco::FaceIndex(f));
+    for (int k = 0; k < 3; ++k) {
+      const uint32_t v = face[k].value();
+      if (v >= num_points) {
+        return absl::InvalidArgumentError(absl::StrCat("Draco: face ", f, " corner ", k,
+                                                       " refers to point ", v, " but the mesh has ",
+                                                       num_points, " points"));
+      }
+      mesh.faces[f][k] = static_cast<int32_t>(v);
+    }
+  }
+  return mesh;
+}
+
+}  // namespace
+
+absl::StatusOr<std::string> EncodeDraco(const Mesh& mesh, const DracoEncodeOptions& options) {
+  const absl::Status valid = CheckEncodable(mesh, options);
+  if (!valid.ok()) return valid;
+  try {
+    return Encode(mesh, options);
+  } catch (const std::bad_alloc&) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat("Draco encode: out of memory for ", mesh.faces.size(), " faces"));
+  }
+}
+
+absl::StatusOr<Mesh> DecodeDraco(std::string_view bytes) {
+  try {
+    return Decode(bytes);
+  } catch (const std::bad_alloc&) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "Draco: the ", bytes.size(), "-byte stream asks for more memory than is available"));
+  }
+}
+
+}  // namespace blendseg

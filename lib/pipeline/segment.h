@@ -1,0 +1,65 @@
+// segment.h: the segmentation pipeline driver. It runs the stages in order,
+// each a plain function with plain structs in and out, and reports progress
+// and timings.
+#ifndef BLENDSEG_PIPELINE_SEGMENT_H_
+#define BLENDSEG_PIPELINE_SEGMENT_H_
+
+#include <cstdint>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "common/stage.h"
+#include "curvature/curvature.h"
+#include "labelling/initial_labelling.h"
+#include "mesh/mesh.h"
+#include "mesh/repair.h"
+#include "patches/patch.h"
+
+namespace blendseg {
+
+struct SegmentOptions {
+  RepairOptions repair;
+  CurvatureOptions curvature;
+  InitialLabellingOptions initial_labelling;
+};
+
+// What per-face arrays to compute into the result (patches always are).
+struct SegmentOutputs {
+  bool face_initial_class = false;
+  bool face_curvature = false;
+};
+
+struct SegmentStatistics {
+  int64_t input_faces = 0;
+  int64_t input_vertices = 0;
+  int64_t working_faces = 0;
+};
+
+struct SegmentResult {
+  // Patch id per face of the INPUT mesh (#F_input). Faces that repair
+  // dropped take the patch of a neighbouring face.
+  std::vector<int32_t> face_patch;
+  std::vector<Patch> patches;  // ids 0..n-1, patches[i].id == i
+  std::vector<RepairAction> repairs;
+  std::vector<StageTiming> timings;  // stage order
+  SegmentStatistics statistics;
+  // Optional per-input-face arrays (empty unless requested).
+  std::vector<uint8_t> face_initial_class;  // 1..3, 0 for dropped faces
+  std::vector<float> face_k1, face_k2;
+};
+
+// RunSegmentation segments `input` (as decoded; it is validated and repaired
+// here). Errors: INVALID_ARGUMENT for a mesh ValidateMesh rejects or that has
+// no usable face, CANCELLED / DEADLINE_EXCEEDED from context.cancel.
+absl::StatusOr<SegmentResult> RunSegmentation(const Mesh& input, const SegmentOptions& options,
+                                              const SegmentOutputs& outputs,
+                                              const MeshLimits& limits,
+                                              const RunContext& context);
+
+// ValidateSegmentOptions returns INVALID_ARGUMENT naming the first option out
+// of range (e.g. "initial_labelling.sigma1 must be > 0, got -1").
+absl::Status ValidateSegmentOptions(const SegmentOptions& options);
+
+}  // namespace blendseg
+
+#endif  // BLENDSEG_PIPELINE_SEGMENT_H_

@@ -1,0 +1,62 @@
+// superfacets.h: stage 2 of the paper (4.1): clusters of ~lambda faces whose
+// boundaries follow the stage-1 regions, by farthest-point seeding inside
+// each stage-1 region and Lloyd iterations with multi-source Dijkstra on the
+// face graph.
+#ifndef BLENDSEG_SUPERFACETS_SUPERFACETS_H_
+#define BLENDSEG_SUPERFACETS_SUPERFACETS_H_
+
+#include <cstdint>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "common/stage.h"
+#include "labelling/initial_labelling.h"
+#include "mesh/face_graph.h"
+#include "mesh/mesh.h"
+
+namespace blendseg {
+
+struct SuperfacetOptions {
+  // lambda: down-sampling scale; about #F / lambda superfacets (paper: 100).
+  double lambda = 100;
+  // alpha: weight of the angular term in the eq. 4 edge weight (paper: 100).
+  // The angular term 1 - cos(normal angle) is measured in units of the mean
+  // edge length so that the weight is scale invariant.
+  double alpha = 100;
+  // eps1 factors of eq. 4: eps1 = eps_same * geo / d between faces of the same
+  // stage-1 class, eps_different * geo / d otherwise (paper: 0.2 and 1.2).
+  double eps_same = 0.2;
+  double eps_different = 1.2;
+  // Lloyd iteration cap; iterations stop earlier once no face changes
+  // superfacet. Default 20.
+  int max_iterations = 20;
+};
+
+struct Superfacets {
+  std::vector<int32_t> face_superfacet;  // #F, 0..count-1
+  int32_t count = 0;
+  int iterations = 0;       // Lloyd iterations run
+  bool converged = false;   // the last iteration changed no assignment
+};
+
+// BuildSuperfacets clusters the faces. Seeds: the first seed of every
+// connected stage-1 region is its lowest-index face; further seeds are
+// placed one at a time at the face farthest (geodesically, within its own
+// region) from all seeds, until round(#F / lambda) seeds (at least one per
+// region). Iterations: each superfacet's centre is its face nearest to the
+// area-weighted mean of its centroids; faces are reassigned to the nearest
+// centre by multi-source Dijkstra with the eq. 4 weight
+//   w(f, g) = (geo + alpha * ang * mean_edge) / d + eps1(f, g),
+// geo = centroid distance, ang = 1 - cos(angle between normals), d = part
+// diameter. Every superfacet is edge-connected. Deterministic and
+// independent of pose and scale. Errors: INVALID_ARGUMENT for options out of
+// range, CANCELLED / DEADLINE_EXCEEDED from the context (checked during
+// seeding and at every iteration).
+absl::StatusOr<Superfacets> BuildSuperfacets(const Mesh& mesh, const FaceGraph& graph,
+                                             const std::vector<InitialClass>& face_class,
+                                             const SuperfacetOptions& options,
+                                             const RunContext& context);
+
+}  // namespace blendseg
+
+#endif  // BLENDSEG_SUPERFACETS_SUPERFACETS_H_

@@ -1,0 +1,361 @@
+#include "server/convert.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <type_traits>
+#include <utility>
+#include <variant>
+
+#include <google/protobuf/io/coded_stream.h>
+
+#include "absl/strings/str_cat.h"
+#include "common/status_macros.h"
+#include "mesh/draco_codec.h"
+
+namespace blendseg::server {
+namespace {
+
+using google::protobuf::io::CodedOutputStream;
+
+void SetVec3(const Eigen::Vector3d& v, v1::Vec3* out) {
+  out->set_x(v.x());
+  out->set_y(v.y());
+  out->set_z(v.z());
+}
+
+// Serialized size of a length-delimited field with a one-byte tag holding
+// `payload` bytes.
+size_t DelimitedFieldSize(size_t payload) {
+  return 1 + CodedOutputStream::VarintSize64(payload) + payload;
+}
+
+// Upper bound of a part's fixed per-face overhead: face_offset (tag + up to
+// 10 bytes) and, for each of the four packed arrays, a tag and a length of up
+// to 5 bytes.
+constexpr size_t kFaceArraysOverhead = 11 + 4 * 6;
+
+}  // namespace
+
+absl::Status CheckMeshRequest(const v1::Mesh& mesh, const MeshLimits& limits) {
+  switch (mesh.encoding_case()) {
+    case v1::Mesh::ENCODING_NOT_SET:
+      return absl::InvalidArgumentError("request has no mesh: set mesh.draco or mesh.raw");
+    case v1::Mesh::kDraco:
+      if (mesh.draco().empty()) return absl::InvalidArgumentError("mesh.draco is empty");
+      return absl::OkStatus();
+    case v1::Mesh::kRaw:
+      break;
+  }
+  const v1::RawMesh& raw = mesh.raw();
+  if (raw.positions_size() % 3 != 0) {
+    return absl::InvalidArgumentError(absl::StrCat("vertex positions: positions length ",
+                                                   raw.positions_size(),
+                                                   " is not a multiple of 3"));
+  }
+  if (raw.indices_size() % 3 != 0) {
+    return absl::InvalidArgumentError(absl::StrCat("faces that are not triangles: indices length ",
+                                                   raw.indices_size(),
+                                                   " is not a multiple of 3"));
+  }
+  const uint64_t faces = static_cast<uint64_t>(raw.indices_size()) / 3;
+  if (faces == 0) {
+    return absl::InvalidArgumentError(
+        raw.positions_size() == 0
+            ? std::string("mesh has no faces")
+            : absl::StrCat("mesh has ", raw.positions_size() / 3,
+                           " vertices but 0 faces; a point cloud is not accepted"));
+  }
+  if (faces > limits.max_faces) {
+    return absl::InvalidArgumentError(absl::StrCat("mesh has ", faces,
+                                                   " faces, more than the limit of ",
+                                                   limits.max_faces));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<Mesh> MeshFromProto(const v1::Mesh& mesh, const MeshLimits& limits) {
+  BLENDSEG_RETURN_IF_ERROR(CheckMeshRequest(mesh, limits));
+  if (mesh.encoding_case() == v1::Mesh::kDraco) {
+    const std::string& bytes = mesh.draco();
+    BLENDSEG_ASSIGN_OR_RETURN(Mesh decoded, DecodeDraco(std::string_view(bytes.data(), bytes.size())));
+    BLENDSEG_RETURN_IF_ERROR(ValidateMesh(decoded, limits));
+    return decoded;
+  }
+
+  const v1::RawMesh& raw = mesh.raw();
+  const size_t num_vertices = static_cast<size_t>(raw.positions_size()) / 3;
+  const size_t num_faces = static_cast<size_t>(raw.indices_size()) / 3;
+  if (num_vertices > static_cast<size_t>(std::numeric_limits<int32_t>::max())) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("mesh has ", num_vertices, " vertices, more than 2^31 - 1"));
+  }
+  Mesh out;
+  out.positions.resize(num_vertices);
+  for (size_t v = 0; v < num_vertices; ++v) {
+    const float x = raw.positions(static_cast<int>(3 * v));
+    const float y = raw.positions(static_cast<int>(3 * v + 1));
+    const float z = raw.positions(static_cast<int>(3 * v + 2));
+    if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("vertex ", v, " has a non-finite coordinate"));
+    }
+    out.positions[v] = Eigen::Vector3d(x, y, z);
+  }
+  out.faces.resize(num_faces);
+  for (size_t f = 0; f < num_faces; ++f) {
+    for (int k = 0; k < 3; ++k) {
+      const uint32_t index = raw.indices(static_cast<int>(3 * f + k));
+      if (index >= num_vertices) {
+        return absl::InvalidArgumentError(absl::StrCat("face ", f, " corner ", k,
+                                                       " refers to vertex ", index,
+                                                       " but the mesh has ", num_vertices,
+                                                       " vertices"));
+      }
+      out.faces[f][k] = static_cast<int32_t>(index);
+    }
+  }
+  return out;
+}
+
+absl::StatusOr<SegmentOptions> OptionsFromProto(const v1::SegmentOptions& options) {
+  SegmentOptions out;
+  const v1::CurvatureOptions& curvature = options.curvature();
+  if (curvature.has_neighbourhood_radius()) {
+    out.curvature.neighbourhood_radius = curvature.neighbourhood_radius();
+  }
+  const v1::InitialLabellingOptions& labelling = options.initial_labelling();
+  if (labelling.has_curvature_length()) {
+    out.initial_labelling.curvature_length = labelling.curvature_length();
+  }
+  if (labelling.has_sigma1()) out.initial_labelling.sigma1 = labelling.sigma1();
+  if (labelling.has_beta1()) out.initial_labelling.beta1 = labelling.beta1();
+  if (labelling.has_xi()) out.initial_labelling.xi = labelling.xi();
+  BLENDSEG_RETURN_IF_ERROR(ValidateSegmentOptions(out));
+  return out;
+}
+
+v1::SegmentOptions OptionsToProto(const SegmentOptions& options) {
+  v1::SegmentOptions out;
+  out.mutable_curvature()->set_neighbourhood_radius(options.curvature.neighbourhood_radius);
+  v1::InitialLabellingOptions* labelling = out.mutable_initial_labelling();
+  labelling->set_curvature_length(options.initial_labelling.curvature_length);
+  labelling->set_sigma1(options.initial_labelling.sigma1);
+  labelling->set_beta1(options.initial_labelling.beta1);
+  labelling->set_xi(options.initial_labelling.xi);
+  return out;
+}
+
+ResultContent ContentFromProto(const v1::ResultContent& content) {
+  ResultContent out;
+  if (content.has_face_patch()) out.face_patch = content.face_patch();
+  if (content.has_patches()) out.patches = content.patches();
+  if (content.has_face_initial_class()) out.face_initial_class = content.face_initial_class();
+  if (content.has_face_curvature()) out.face_curvature = content.face_curvature();
+  return out;
+}
+
+SegmentOutputs OutputsFor(const ResultContent& content) {
+  SegmentOutputs outputs;
+  outputs.face_initial_class = content.face_initial_class;
+  outputs.face_curvature = content.face_curvature;
+  return outputs;
+}
+
+v1::Stage StageToProto(Stage stage) { return static_cast<v1::Stage>(static_cast<int>(stage)); }
+
+v1::Patch PatchToProto(const Patch& patch) {
+  v1::Patch out;
+  out.set_id(static_cast<uint32_t>(patch.id));
+  out.set_patch_class(static_cast<v1::PatchClass>(static_cast<int>(patch.patch_class)));
+  out.set_area(patch.area);
+  out.set_face_count(static_cast<uint32_t>(patch.face_count));
+  out.set_rms_error(patch.rms_error);
+  out.set_max_error(patch.max_error);
+  std::visit(
+      [&out](const auto& params) {
+        using T = std::decay_t<decltype(params)>;
+        if constexpr (std::is_same_v<T, FreeformParams>) {
+          out.mutable_freeform();
+        } else if constexpr (std::is_same_v<T, PlaneParams>) {
+          v1::PlaneParams* p = out.mutable_plane();
+          SetVec3(params.point, p->mutable_point());
+          SetVec3(params.normal, p->mutable_normal());
+        } else if constexpr (std::is_same_v<T, CylinderParams>) {
+          v1::CylinderParams* p = out.mutable_cylinder();
+          SetVec3(params.axis_point, p->mutable_axis_point());
+          SetVec3(params.axis_dir, p->mutable_axis_dir());
+          p->set_radius(params.radius);
+        } else if constexpr (std::is_same_v<T, ConeParams>) {
+          v1::ConeParams* p = out.mutable_cone();
+          SetVec3(params.apex, p->mutable_apex());
+          SetVec3(params.axis_dir, p->mutable_axis_dir());
+          p->set_half_angle(params.half_angle);
+        } else if constexpr (std::is_same_v<T, SphereParams>) {
+          v1::SphereParams* p = out.mutable_sphere();
+          SetVec3(params.center, p->mutable_center());
+          p->set_radius(params.radius);
+        } else if constexpr (std::is_same_v<T, TorusParams>) {
+          v1::TorusParams* p = out.mutable_torus();
+          SetVec3(params.center, p->mutable_center());
+          SetVec3(params.axis_dir, p->mutable_axis_dir());
+          p->set_major_radius(params.major_radius);
+          p->set_minor_radius(params.minor_radius);
+        } else if constexpr (std::is_same_v<T, BlendParams>) {
+          v1::BlendParams* p = out.mutable_blend();
+          p->set_radius(params.radius);
+          for (const RadiusSample& sample : params.radius_profile) {
+            v1::RadiusSample* s = p->add_radius_profile();
+            s->set_t(sample.t);
+            s->set_radius(sample.radius);
+          }
+          if (!params.trajectory.empty() || !params.bspline.control_points.empty()) {
+            v1::Trajectory* trajectory = p->mutable_trajectory();
+            for (const Eigen::Vector3d& point : params.trajectory) {
+              SetVec3(point, trajectory->add_points());
+            }
+            trajectory->set_closed(params.trajectory_closed);
+            if (!params.bspline.control_points.empty()) {
+              v1::BSpline* spline = trajectory->mutable_bspline();
+              spline->set_degree(static_cast<uint32_t>(params.bspline.degree));
+              for (double knot : params.bspline.knots) spline->add_knots(knot);
+              for (const Eigen::Vector3d& point : params.bspline.control_points) {
+                SetVec3(point, spline->add_control_points());
+              }
+            }
+          }
+          for (int32_t support : params.supports) {
+            p->add_supports(static_cast<uint32_t>(support));
+          }
+        }
+      },
+      patch.params);
+  return out;
+}
+
+absl::StatusOr<std::vector<v1::SegmentResultPart>> ResultToProto(const SegmentResult& result,
+                                                                 const ResultContent& content,
+                                                                 size_t max_part_bytes) {
+  if (max_part_bytes < 1024) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("max_part_bytes must be at least 1024, got ", max_part_bytes));
+  }
+  const size_t num_faces = result.face_patch.size();
+  const size_t num_patches = result.patches.size();
+  if (content.face_patch) {
+    for (size_t f = 0; f < num_faces; ++f) {
+      const int32_t id = result.face_patch[f];
+      if (id < 0 || static_cast<size_t>(id) >= num_patches) {
+        return absl::InternalError(absl::StrCat("pipeline result: face ", f, " has patch id ", id,
+                                                " but there are ", num_patches, " patches"));
+      }
+    }
+  }
+  if (content.face_initial_class && result.face_initial_class.size() != num_faces) {
+    return absl::InternalError(absl::StrCat("pipeline result: face_initial_class has ",
+                                            result.face_initial_class.size(),
+                                            " entries for ", num_faces, " faces"));
+  }
+  if (content.face_curvature &&
+      (result.face_k1.size() != num_faces || result.face_k2.size() != num_faces)) {
+    return absl::InternalError(absl::StrCat("pipeline result: face_k1/face_k2 have ",
+                                            result.face_k1.size(), "/", result.face_k2.size(),
+                                            " entries for ", num_faces, " faces"));
+  }
+
+  std::vector<v1::SegmentResultPart> parts;
+  parts.emplace_back();
+  size_t used = 0;  // serialized size of parts.back() so far
+
+  v1::SegmentSummary* summary = parts.back().mutable_summary();
+  summary->set_face_count(num_faces);
+  summary->set_vertex_count(static_cast<uint64_t>(result.statistics.input_vertices));
+  for (const RepairAction& action : result.repairs) {
+    v1::MeshRepair* repair = summary->add_repairs();
+    repair->set_kind(static_cast<v1::RepairKind>(static_cast<int>(action.kind)));
+    repair->set_count(action.count);
+    repair->set_detail(action.detail);
+    for (uint64_t example : action.examples) repair->add_examples(example);
+  }
+  for (const StageTiming& timing : result.timings) {
+    v1::StageTiming* t = summary->add_timings();
+    t->set_stage(StageToProto(timing.stage));
+    t->set_ms(timing.ms);
+  }
+  v1::SegmentStatistics* statistics = summary->mutable_statistics();
+  statistics->set_input_faces(static_cast<uint64_t>(result.statistics.input_faces));
+  statistics->set_input_vertices(static_cast<uint64_t>(result.statistics.input_vertices));
+  statistics->set_working_faces(static_cast<uint64_t>(result.statistics.working_faces));
+  statistics->set_patches(num_patches);
+  summary->set_patch_count(num_patches);
+  used += DelimitedFieldSize(summary->ByteSizeLong());
+
+  if (content.patches) {
+    for (const Patch& patch : result.patches) {
+      v1::Patch converted = PatchToProto(patch);
+      const size_t size = DelimitedFieldSize(converted.ByteSizeLong());
+      if (used > 0 && used + size > max_part_bytes) {
+        parts.emplace_back();
+        used = 0;
+      }
+      *parts.back().add_patches() = std::move(converted);
+      used += size;
+    }
+  }
+
+  // Bytes one face adds to a part, at most: the patch id as a varint (bounded
+  // by the largest id), one byte of initial class (1..3), two floats.
+  size_t per_face = 0;
+  if (content.face_patch) {
+    per_face += CodedOutputStream::VarintSize32(
+        static_cast<uint32_t>(num_patches == 0 ? 0 : num_patches - 1));
+  }
+  if (content.face_initial_class) per_face += 1;
+  if (content.face_curvature) per_face += 2 * sizeof(float);
+  if (per_face == 0) return parts;
+
+  size_t offset = 0;
+  while (offset < num_faces) {
+    if (used + kFaceArraysOverhead + per_face > max_part_bytes) {
+      parts.emplace_back();
+      used = 0;
+    }
+    const size_t room = (max_part_bytes - used - kFaceArraysOverhead) / per_face;
+    const size_t count = std::min(room, num_faces - offset);
+    v1::SegmentResultPart& part = parts.back();
+    part.set_face_offset(offset);
+    if (content.face_patch) {
+      auto* field = part.mutable_face_patch();
+      field->Reserve(static_cast<int>(count));
+      for (size_t f = offset; f < offset + count; ++f) {
+        field->AddAlreadyReserved(static_cast<uint32_t>(result.face_patch[f]));
+      }
+    }
+    if (content.face_initial_class) {
+      auto* field = part.mutable_face_initial_class();
+      field->Reserve(static_cast<int>(count));
+      for (size_t f = offset; f < offset + count; ++f) {
+        field->AddAlreadyReserved(result.face_initial_class[f]);
+      }
+    }
+    if (content.face_curvature) {
+      part.mutable_face_k1()->Add(result.face_k1.begin() + static_cast<ptrdiff_t>(offset),
+                                  result.face_k1.begin() + static_cast<ptrdiff_t>(offset + count));
+      part.mutable_face_k2()->Add(result.face_k2.begin() + static_cast<ptrdiff_t>(offset),
+                                  result.face_k2.begin() + static_cast<ptrdiff_t>(offset + count));
+    }
+    offset += count;
+    // The part is full (or the faces are done); the next faces start a new one.
+    used = max_part_bytes;
+  }
+  return parts;
+}
+
+grpc::Status ToGrpcStatus(const absl::Status& status) {
+  if (status.ok()) return grpc::Status::OK;
+  return grpc::Status(static_cast<grpc::StatusCode>(static_cast<int>(status.code())),
+                      std::string(status.message()));
+}
+
+}  // namespace blendseg::server

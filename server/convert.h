@@ -1,0 +1,108 @@
+// convert.h: conversion between the public protobuf API (blendseg.v1) and the
+// plain lib structs. Besides the service, this is the only server file that
+// touches generated types.
+//
+// Enum values map by number: blendseg::Stage, PatchClass and RepairKind were
+// numbered to match blendseg.v1.Stage, PatchClass and RepairKind.
+#ifndef BLENDSEG_SERVER_CONVERT_H_
+#define BLENDSEG_SERVER_CONVERT_H_
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include <grpcpp/support/status.h>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "blendseg/v1/blendseg.pb.h"
+#include "common/stage.h"
+#include "mesh/mesh.h"
+#include "mesh/repair.h"
+#include "pipeline/segment.h"
+
+namespace blendseg::server {
+
+// Default budget of one SegmentResultPart's serialized size, 4 MiB.
+inline constexpr size_t kDefaultMaxPartBytes = size_t{4} << 20;
+
+// CheckMeshRequest makes the O(1) checks of a request mesh that need no
+// decoding, so that the service can refuse a bad request before queueing it:
+// the mesh is present and has an encoding; for a RawMesh, the positions and
+// indices lengths are multiples of 3, there is at least one face and no more
+// than limits.max_faces; for Draco, the byte string is not empty.
+// Returns INVALID_ARGUMENT naming the problem, e.g. "faces that are not
+// triangles: indices length 10 is not a multiple of 3".
+absl::Status CheckMeshRequest(const v1::Mesh& mesh, const MeshLimits& limits);
+
+// MeshFromProto decodes a request mesh into a Mesh (#V positions, #F faces in
+// the request's face order; for Draco the decoded order).
+//  - Draco bytes are decoded with blendseg::DecodeDraco (its errors, e.g.
+//    "not a Draco file" or "a point cloud, not a mesh", pass through), then
+//    checked with blendseg::ValidateMesh (no faces, more than
+//    limits.max_faces, out-of-range corner, non-finite coordinate).
+//  - A RawMesh gets the CheckMeshRequest checks first (so that an oversized
+//    mesh is refused before anything is allocated), then every index must be
+//    < #V and every coordinate finite.
+// Errors: INVALID_ARGUMENT with a message naming the first problem.
+absl::StatusOr<Mesh> MeshFromProto(const v1::Mesh& mesh, const MeshLimits& limits);
+
+// OptionsFromProto converts request options: every unset optional field takes
+// the lib default (SegmentOptions{}), then the whole struct is checked with
+// blendseg::ValidateSegmentOptions. Repair options are not part of the API
+// and keep their defaults.
+// Errors: INVALID_ARGUMENT naming the first out-of-range option.
+absl::StatusOr<SegmentOptions> OptionsFromProto(const v1::SegmentOptions& options);
+
+// OptionsToProto converts lib options to the API message with every field
+// set (GetServerInfo reports SegmentOptions{} this way).
+v1::SegmentOptions OptionsToProto(const SegmentOptions& options);
+
+// ResultContent says which parts of a result a request asked for.
+struct ResultContent {
+  bool face_patch = true;
+  bool patches = true;
+  bool face_initial_class = false;
+  bool face_curvature = false;
+};
+
+// ContentFromProto applies the defaults of blendseg.v1.ResultContent (unset
+// face_patch/patches = true, unset per-face extras = false).
+ResultContent ContentFromProto(const v1::ResultContent& content);
+
+// OutputsFor gives the per-face arrays the pipeline must compute for
+// `content`.
+SegmentOutputs OutputsFor(const ResultContent& content);
+
+// ResultToProto converts a pipeline result into the SegmentResultPart
+// messages of a Segment stream, in order:
+//  - the first part carries the summary: face_count = result.face_patch
+//    size, vertex_count = statistics.input_vertices, repairs, timings (in
+//    result order), statistics and patch_count = the number of patches the
+//    segmentation found (also when `content` leaves the patch list out);
+//  - then the patch list (when content.patches) and the requested per-face
+//    arrays fill parts in order, each part continuing where the previous
+//    one ended; every part's per-face arrays cover the same faces, starting
+//    at its face_offset.
+// Every part's serialized size stays within `max_part_bytes`, except a part
+// holding a single patch that alone is larger (it travels alone).
+// Preconditions: the per-face arrays that `content` asks for have
+// result.face_patch.size() entries (the pipeline's contract); violations
+// return INTERNAL. max_part_bytes must be at least 1024 (INVALID_ARGUMENT).
+absl::StatusOr<std::vector<v1::SegmentResultPart>> ResultToProto(
+    const SegmentResult& result, const ResultContent& content,
+    size_t max_part_bytes = kDefaultMaxPartBytes);
+
+// StageToProto maps a stage by number.
+v1::Stage StageToProto(Stage stage);
+
+// PatchToProto converts one patch with its fitted parameters.
+v1::Patch PatchToProto(const Patch& patch);
+
+// ToGrpcStatus maps an absl::Status to the grpc::Status with the same code
+// (the numbering is identical) and message.
+grpc::Status ToGrpcStatus(const absl::Status& status);
+
+}  // namespace blendseg::server
+
+#endif  // BLENDSEG_SERVER_CONVERT_H_

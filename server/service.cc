@@ -1,0 +1,398 @@
+#include "server/service.h"
+
+#include <algorithm>
+#include <chrono>
+#include <deque>
+#include <exception>
+#include <memory>
+#include <mutex>
+#include <new>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <spdlog/spdlog.h>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/str_cat.h"
+#include "common/cancel.h"
+#include "common/stage.h"
+#include "common/status_macros.h"
+#include "server/convert.h"
+
+#ifndef BLENDSEG_VERSION
+#error "BLENDSEG_VERSION must be defined (server/CMakeLists.txt sets it from PROJECT_VERSION)"
+#endif
+
+namespace blendseg::server {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double MsSince(Clock::time_point start) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+}
+
+// The stages a Segment job runs, in order (decode on the worker, then
+// blendseg::RunSegmentation's stages).
+constexpr Stage kSegmentStages[] = {
+    Stage::kDecode,   Stage::kRepair,          Stage::kCurvature,
+    Stage::kInitialLabelling, Stage::kSuperfacets, Stage::kSuperfacetLabelling,
+    Stage::kPatches,  Stage::kFitting,         Stage::kBlendFitting,
+};
+
+// A result part travels inside a SegmentResponse: a one-byte field tag and
+// a length varint of at most 5 bytes, which count against
+// max_message_bytes too.
+constexpr int64_t kResponseEnvelopeBytes = 6;
+
+std::string FormatTimings(const std::vector<StageTiming>& timings) {
+  std::string out;
+  for (const StageTiming& timing : timings) {
+    if (!out.empty()) out += ',';
+    out += fmt::format("{}:{:.1f}", StageName(timing.stage), timing.ms);
+  }
+  return out.empty() ? "-" : out;
+}
+
+// LogRequest writes the one info line per request (error level for failures
+// of the server itself).
+void LogRequest(uint64_t id, const char* rpc, const std::string& peer,
+                const absl::Status& status, uint64_t faces, double ms,
+                const std::vector<StageTiming>& timings) {
+  const std::string code = absl::StatusCodeToString(status.code());
+  const bool server_fault = status.code() == absl::StatusCode::kInternal ||
+                            status.code() == absl::StatusCode::kUnknown ||
+                            status.code() == absl::StatusCode::kDataLoss;
+  const spdlog::level::level_enum level = server_fault ? spdlog::level::err : spdlog::level::info;
+  if (status.ok()) {
+    spdlog::log(level, "req={} rpc={} peer={} status={} faces={} ms={:.1f} stages={}", id, rpc,
+                peer, code, faces, ms, FormatTimings(timings));
+  } else {
+    spdlog::log(level, "req={} rpc={} peer={} status={} faces={} ms={:.1f} stages={} msg=\"{}\"",
+                id, rpc, peer, code, faces, ms, FormatTimings(timings),
+                std::string(status.message()));
+  }
+}
+
+// FinishOnlyReactor answers a streaming call with one status and no message.
+template <typename Response>
+class FinishOnlyReactor final : public grpc::ServerWriteReactor<Response> {
+ public:
+  explicit FinishOnlyReactor(const grpc::Status& status) { this->Finish(status); }
+  void OnDone() override { delete this; }
+};
+
+}  // namespace
+
+const char* ServerVersion() { return BLENDSEG_VERSION; }
+
+// SegmentCall is the state a Segment call's job and its reactor share. The
+// job holds it through a shared_ptr, so it outlives the reactor; `reactor`
+// is cleared in OnDone and every path that would call into the reactor
+// checks it under `mu`.
+struct SegmentCall {
+  std::mutex mu;
+  class SegmentReactor* reactor = nullptr;  // null once OnDone ran
+  std::deque<v1::SegmentResponse> pending;  // waiting to be written
+  v1::SegmentResponse in_flight;            // the message of the write in flight
+  bool writing = false;                     // a StartWrite is in flight
+  bool broken = false;                      // a write failed; nothing more is sent
+  bool job_done = false;
+  bool finish_started = false;
+  absl::Status final_status;
+
+  CancelToken cancel;
+  Clock::time_point deadline = Clock::time_point::max();
+
+  // For the request log line.
+  uint64_t id = 0;
+  std::string peer;
+  Clock::time_point received = Clock::now();
+  uint64_t faces = 0;
+  std::vector<StageTiming> timings;
+};
+
+// SegmentReactor streams one Segment call. Writes: at most one StartWrite in
+// flight, the rest queued in SegmentCall::pending; StartWrite and Finish are
+// called outside the mutex; Finish once the job is done and the queue is
+// drained; `delete this` in OnDone.
+class SegmentReactor final : public grpc::ServerWriteReactor<v1::SegmentResponse> {
+ public:
+  SegmentReactor(BlendSegServiceImpl* service, grpc::CallbackServerContext* context,
+                 const v1::SegmentRequest* request);
+
+  void OnWriteDone(bool ok) override;
+  void OnCancel() override { call_->cancel.Cancel(); }
+  void OnDone() override;
+
+ private:
+  // Post queues `response` for writing (replacing a waiting progress event of
+  // the same stage) and starts a write when none is in flight.
+  static void Post(const std::shared_ptr<SegmentCall>& call, v1::SegmentResponse response);
+  // Complete records the job's final status and finishes the call once the
+  // queue is drained.
+  static void Complete(const std::shared_ptr<SegmentCall>& call, absl::Status status);
+  // FinishLocked marks the call finishing and returns the status to Finish
+  // with; the caller calls Finish outside the mutex.
+  static grpc::Status FinishLocked(SegmentCall& call);
+  // RunJob decodes, runs the pipeline and posts the result parts.
+  static absl::Status RunJob(BlendSegServiceImpl* service, const v1::SegmentRequest& request,
+                             const SegmentOptions& options, const ResultContent& content,
+                             const std::shared_ptr<SegmentCall>& call);
+
+  std::shared_ptr<SegmentCall> call_;
+};
+
+SegmentReactor::SegmentReactor(BlendSegServiceImpl* service, grpc::CallbackServerContext* context,
+                               const v1::SegmentRequest* request)
+    : call_(std::make_shared<SegmentCall>()) {
+  call_->reactor = this;
+  call_->id = service->NextRequestId();
+  call_->peer = context->peer();
+
+  const std::chrono::system_clock::time_point deadline = context->deadline();
+  if (deadline != std::chrono::system_clock::time_point::max()) {
+    const auto remaining = deadline - std::chrono::system_clock::now();
+    // Deadlines beyond a year are as good as none (and would overflow).
+    if (remaining < std::chrono::hours(24 * 365)) {
+      call_->deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(remaining);
+      call_->cancel.SetDeadline(call_->deadline);
+    }
+  }
+
+  MeshLimits limits;
+  limits.max_faces = service->config_.max_faces;
+  absl::Status status;
+  absl::StatusOr<SegmentOptions> options = absl::UnknownError("unset");
+  ResultContent content;
+  if (!service->accepting_.load()) {
+    status = absl::UnavailableError("server is shutting down");
+  } else if (!request->has_mesh()) {
+    status = absl::InvalidArgumentError("request has no mesh: set mesh.draco or mesh.raw");
+  } else {
+    status = CheckMeshRequest(request->mesh(), limits);
+    if (status.ok()) {
+      options = OptionsFromProto(request->options());
+      status = options.status();
+    }
+    content = ContentFromProto(request->content());
+  }
+
+  if (status.ok()) {
+    std::shared_ptr<SegmentCall> call = call_;
+    JobPool::Job job;
+    job.run = [service, request, job_options = *std::move(options), content, call] {
+      absl::Status result;
+      try {
+        result = RunJob(service, *request, job_options, content, call);
+      } catch (const std::bad_alloc&) {
+        result = absl::ResourceExhaustedError("out of memory while running the job");
+      } catch (const std::exception& e) {
+        result = absl::InternalError(absl::StrCat("job failed: ", e.what()));
+      }
+      Complete(call, std::move(result));
+    };
+    job.drop = [call](const absl::Status& why) {
+      if (why.code() == absl::StatusCode::kCancelled && Clock::now() >= call->deadline) {
+        Complete(call, absl::DeadlineExceededError(
+                           "deadline exceeded while the job waited for a worker"));
+      } else {
+        Complete(call, why);
+      }
+    };
+    job.is_cancelled = [call] { return call->cancel.IsCancelled(); };
+    job.cancel = [call] { call->cancel.Cancel(); };
+    status = service->pool_->Submit(std::move(job));
+    if (status.code() == absl::StatusCode::kUnavailable) {
+      status = absl::UnavailableError("server is shutting down");
+    }
+    if (status.ok()) return;
+  }
+  // Refused before any job ran.
+  Complete(call_, std::move(status));
+}
+
+void SegmentReactor::Post(const std::shared_ptr<SegmentCall>& call, v1::SegmentResponse response) {
+  SegmentReactor* reactor = nullptr;
+  {
+    std::lock_guard<std::mutex> lock(call->mu);
+    if (call->reactor == nullptr || call->broken || call->finish_started) return;
+    std::deque<v1::SegmentResponse>& pending = call->pending;
+    if (response.has_progress() && !pending.empty() && pending.back().has_progress() &&
+        pending.back().progress().stage() == response.progress().stage()) {
+      pending.back() = std::move(response);
+    } else {
+      pending.push_back(std::move(response));
+    }
+    if (!call->writing) {
+      call->writing = true;
+      call->in_flight = std::move(pending.front());
+      pending.pop_front();
+      reactor = call->reactor;
+    }
+  }
+  // The reactor cannot reach OnDone before Finish, and Finish waits for the
+  // job (which is the caller here) to complete.
+  if (reactor != nullptr) reactor->StartWrite(&call->in_flight);
+}
+
+grpc::Status SegmentReactor::FinishLocked(SegmentCall& call) {
+  call.finish_started = true;
+  LogRequest(call.id, "Segment", call.peer, call.final_status, call.faces, MsSince(call.received),
+             call.timings);
+  return ToGrpcStatus(call.final_status);
+}
+
+void SegmentReactor::Complete(const std::shared_ptr<SegmentCall>& call, absl::Status status) {
+  SegmentReactor* reactor = nullptr;
+  grpc::Status grpc_status;
+  {
+    std::lock_guard<std::mutex> lock(call->mu);
+    call->job_done = true;
+    call->final_status = std::move(status);
+    // A failed call sends no more progress.
+    if (!call->final_status.ok()) call->pending.clear();
+    if (!call->writing && !call->finish_started && call->reactor != nullptr) {
+      grpc_status = FinishLocked(*call);
+      reactor = call->reactor;
+    }
+  }
+  if (reactor != nullptr) reactor->Finish(grpc_status);
+}
+
+void SegmentReactor::OnWriteDone(bool ok) {
+  bool write = false;
+  bool finish = false;
+  grpc::Status grpc_status;
+  {
+    std::lock_guard<std::mutex> lock(call_->mu);
+    call_->writing = false;
+    if (!ok) {
+      // The stream is broken (client gone or cancelled); drop what is left
+      // and finish once the job has stopped.
+      call_->broken = true;
+      call_->pending.clear();
+    }
+    if (!call_->pending.empty()) {
+      call_->writing = true;
+      call_->in_flight = std::move(call_->pending.front());
+      call_->pending.pop_front();
+      write = true;
+    } else if (call_->job_done && !call_->finish_started) {
+      grpc_status = FinishLocked(*call_);
+      finish = true;
+    }
+  }
+  if (write) StartWrite(&call_->in_flight);
+  if (finish) Finish(grpc_status);
+}
+
+void SegmentReactor::OnDone() {
+  {
+    std::lock_guard<std::mutex> lock(call_->mu);
+    call_->reactor = nullptr;
+  }
+  delete this;
+}
+
+absl::Status SegmentReactor::RunJob(BlendSegServiceImpl* service,
+                                    const v1::SegmentRequest& request,
+                                    const SegmentOptions& options, const ResultContent& content,
+                                    const std::shared_ptr<SegmentCall>& call) {
+  const Clock::time_point start = Clock::now();
+  RunContext context;
+  context.cancel = &call->cancel;
+  context.progress = [call, start](Stage stage, double fraction, std::string_view message) {
+    v1::SegmentResponse response;
+    v1::Progress* progress = response.mutable_progress();
+    progress->set_stage(StageToProto(stage));
+    progress->set_fraction(fraction);
+    progress->set_message(std::string(message));
+    progress->set_elapsed_ms(MsSince(start));
+    Post(call, std::move(response));
+  };
+  std::vector<StageTiming> timings;
+  auto record_timings = [&call, &timings] {
+    std::lock_guard<std::mutex> lock(call->mu);
+    call->timings = timings;
+  };
+
+  MeshLimits limits;
+  limits.max_faces = service->config_.max_faces;
+  StageTimer decode_timer(context, Stage::kDecode, &timings);
+  absl::StatusOr<Mesh> mesh = MeshFromProto(request.mesh(), limits);
+  if (!mesh.ok()) return mesh.status();
+  {
+    std::lock_guard<std::mutex> lock(call->mu);
+    call->faces = mesh->num_faces();
+  }
+  decode_timer.Finish(absl::StrCat(mesh->num_faces(), " faces, ", mesh->num_vertices(),
+                                   " vertices"));
+  record_timings();
+  BLENDSEG_RETURN_IF_ERROR(context.Check(Stage::kDecode));
+
+  absl::StatusOr<SegmentResult> result =
+      service->runner_(*mesh, options, OutputsFor(content), limits, context);
+  if (!result.ok()) return result.status();
+  if (result->face_patch.size() != mesh->num_faces()) {
+    return absl::InternalError(absl::StrCat("pipeline returned ", result->face_patch.size(),
+                                            " face patch ids for ", mesh->num_faces(),
+                                            " faces"));
+  }
+  result->timings.insert(result->timings.begin(), timings.begin(), timings.end());
+  timings = result->timings;
+  record_timings();
+
+  BLENDSEG_ASSIGN_OR_RETURN(std::vector<v1::SegmentResultPart> parts,
+                            ResultToProto(*result, content, service->max_part_bytes_));
+  for (v1::SegmentResultPart& part : parts) {
+    v1::SegmentResponse response;
+    *response.mutable_result() = std::move(part);
+    Post(call, std::move(response));
+  }
+  return absl::OkStatus();
+}
+
+BlendSegServiceImpl::BlendSegServiceImpl(const ServerConfig& config, JobPool* pool,
+                                         SegmentRunner runner)
+    : config_(config),
+      pool_(pool),
+      runner_(std::move(runner)),
+      max_part_bytes_(static_cast<size_t>(
+          std::min<int64_t>(static_cast<int64_t>(kDefaultMaxPartBytes),
+                            config.max_message_bytes - kResponseEnvelopeBytes))) {}
+
+grpc::ServerWriteReactor<v1::SegmentResponse>* BlendSegServiceImpl::Segment(
+    grpc::CallbackServerContext* context, const v1::SegmentRequest* request) {
+  return new SegmentReactor(this, context, request);
+}
+
+grpc::ServerWriteReactor<v1::EditResponse>* BlendSegServiceImpl::Edit(
+    grpc::CallbackServerContext* context, const v1::EditRequest* /*request*/) {
+  const absl::Status status = absl::UnimplementedError("editing is not implemented yet");
+  LogRequest(NextRequestId(), "Edit", context->peer(), status, 0, 0.0, {});
+  return new FinishOnlyReactor<v1::EditResponse>(ToGrpcStatus(status));
+}
+
+grpc::ServerUnaryReactor* BlendSegServiceImpl::GetServerInfo(
+    grpc::CallbackServerContext* context, const v1::GetServerInfoRequest* /*request*/,
+    v1::GetServerInfoResponse* response) {
+  const Clock::time_point start = Clock::now();
+  response->set_version(ServerVersion());
+  v1::ServerLimits* limits = response->mutable_limits();
+  limits->set_max_message_bytes(static_cast<uint64_t>(config_.max_message_bytes));
+  limits->set_max_faces(config_.max_faces);
+  limits->set_workers(static_cast<uint32_t>(pool_->workers()));
+  limits->set_max_queue(static_cast<uint32_t>(pool_->max_queue()));
+  *response->mutable_default_options() = OptionsToProto(SegmentOptions{});
+  for (Stage stage : kSegmentStages) response->add_stages(StageToProto(stage));
+  LogRequest(NextRequestId(), "GetServerInfo", context->peer(), absl::OkStatus(), 0,
+             MsSince(start), {});
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  reactor->Finish(grpc::Status::OK);
+  return reactor;
+}
+
+}  // namespace blendseg::server

@@ -1,0 +1,68 @@
+// service.h: the blendseg.v1.BlendSegService implementation on gRPC's
+// callback API. Requests are checked on the gRPC thread (O(1) checks only),
+// then queued on a JobPool; decoding and the pipeline run on its workers and
+// stream back through a ServerWriteReactor.
+#ifndef BLENDSEG_SERVER_SERVICE_H_
+#define BLENDSEG_SERVER_SERVICE_H_
+
+#include <atomic>
+#include <cstddef>
+#include <cstdint>
+
+#include <grpcpp/grpcpp.h>
+
+#include "blendseg/v1/blendseg.grpc.pb.h"
+#include "server/job_pool.h"
+#include "server/server.h"
+
+namespace blendseg::server {
+
+// The version GetServerInfo reports (PROJECT_VERSION at build time).
+const char* ServerVersion();
+
+class BlendSegServiceImpl final : public v1::BlendSegService::CallbackService {
+ public:
+  // `pool` must outlive the service and be shut down before it is
+  // destroyed; `runner` must be callable (BlendSegServer passes
+  // blendseg::RunSegmentation by default). `config` supplies the limits.
+  BlendSegServiceImpl(const ServerConfig& config, JobPool* pool, SegmentRunner runner);
+
+  // Segment checks the request (mesh present, raw lengths, face limit,
+  // options), queues a job and streams Progress events and the result parts.
+  // Codes: INVALID_ARGUMENT, RESOURCE_EXHAUSTED (queue full), UNAVAILABLE
+  // (shutting down), CANCELLED / DEADLINE_EXCEEDED, INTERNAL for a pipeline
+  // failure.
+  grpc::ServerWriteReactor<v1::SegmentResponse>* Segment(
+      grpc::CallbackServerContext* context, const v1::SegmentRequest* request) override;
+
+  // Edit answers UNIMPLEMENTED ("editing is not implemented yet").
+  grpc::ServerWriteReactor<v1::EditResponse>* Edit(grpc::CallbackServerContext* context,
+                                                   const v1::EditRequest* request) override;
+
+  // GetServerInfo reports the version, the limits, every default option and
+  // the pipeline's stages in order.
+  grpc::ServerUnaryReactor* GetServerInfo(grpc::CallbackServerContext* context,
+                                          const v1::GetServerInfoRequest* request,
+                                          v1::GetServerInfoResponse* response) override;
+
+  // StopAccepting makes every later Segment call fail with UNAVAILABLE
+  // "server is shutting down". Thread-safe, idempotent.
+  void StopAccepting() { accepting_.store(false); }
+
+  // NextRequestId numbers requests for the logs (1, 2, ...).
+  uint64_t NextRequestId() { return next_request_id_.fetch_add(1); }
+
+ private:
+  friend class SegmentReactor;
+
+  const ServerConfig config_;
+  JobPool* const pool_;
+  const SegmentRunner runner_;
+  const size_t max_part_bytes_;
+  std::atomic<bool> accepting_{true};
+  std::atomic<uint64_t> next_request_id_{1};
+};
+
+}  // namespace blendseg::server
+
+#endif  // BLENDSEG_SERVER_SERVICE_H_

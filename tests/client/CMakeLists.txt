@@ -1,0 +1,32 @@
+# tests/client: the reference client (client/) and the deployment checks.
+
+# Unit tests: JSON writer, result.json, --option, progress display, CLI usage.
+blendseg_add_test(client_unit_test
+  SOURCES result_json_test.cc option_path_test.cc progress_test.cc
+  LIBS blendseg_client_lib
+  LABELS client)
+
+# Integration: the client library against an in-process server.
+blendseg_add_test(client_integration_test
+  SOURCES segment_command_test.cc
+  LIBS blendseg_client_lib blendseg_server_lib
+  LABELS client integration)
+
+# End to end: the built `blendseg` binary against an in-process server.
+blendseg_add_test(client_binary_test
+  SOURCES cli_binary_test.cc
+  LIBS blendseg_client_lib blendseg_server_lib
+  LABELS client integration)
+target_compile_definitions(client_binary_test PRIVATE
+  BLENDSEG_CLI_PATH="$<TARGET_FILE:blendseg>")
+add_dependencies(client_binary_test blendseg)
+
+# The runtime stage of deploy/Dockerfile must name exactly the Debian
+# packages of the shared libraries the two binaries load (ldd + dpkg -S).
+# Not meaningful for sanitizer builds (libasan/libubsan are not shipped).
+if(NOT BLENDSEG_SANITIZE)
+  add_test(NAME deploy_dockerfile_runtime_packages
+    COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/check-dockerfile.sh
+            $<TARGET_FILE:blendseg-server> $<TARGET_FILE:blendseg>)
+  set_tests_properties(deploy_dockerfile_runtime_packages PROPERTIES LABELS "client;deploy")
+endif()

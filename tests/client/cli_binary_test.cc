@@ -1,0 +1,177 @@
+// End-to-end tests of the built `blendseg` executable (BLENDSEG_CLI_PATH)
+// against an in-process server running the real pipeline: exit codes, output
+// files and the error line.
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "absl/strings/str_cat.h"
+#include "client/json_value.h"
+#include "mesh/mesh_io.h"
+#include "server/server.h"
+#include "shapes/shapes.h"
+#include "testing/status_matchers.h"
+
+namespace blendseg::client {
+namespace {
+
+using ::blendseg::testing::IsOk;
+using ::blendseg::testing::JsonValue;
+using ::blendseg::testing::ParseJsonFile;
+using ::testing::HasSubstr;
+
+struct CliResult {
+  int code = -1;
+  std::string out, err;
+};
+
+std::string Slurp(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+std::string Quote(const std::string& s) {
+  std::string q = "'";
+  for (const char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+class CliBinaryTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    server::ServerConfig config;
+    config.listen = "127.0.0.1:0";
+    config.workers = 2;
+    absl::StatusOr<std::unique_ptr<server::BlendSegServer>> s = server::BlendSegServer::Start(config);
+    ASSERT_THAT(s, IsOk());
+    server_ = s->release();
+  }
+  static void TearDownTestSuite() {
+    delete server_;
+    server_ = nullptr;
+  }
+  void SetUp() override {
+    ASSERT_NE(server_, nullptr);
+    dir_ = std::filesystem::temp_directory_path() /
+           absl::StrCat("blendseg_cli_bin_", getpid(), "_",
+                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+
+  std::string Path(const std::string& name) const { return (dir_ / name).string(); }
+  std::string Target() const { return absl::StrCat("127.0.0.1:", server_->port()); }
+
+  // Runs the binary with `args` (stdout and stderr captured to files).
+  CliResult Blendseg(const std::vector<std::string>& args) const {
+    std::string cmd = Quote(BLENDSEG_CLI_PATH);
+    for (const std::string& a : args) cmd += " " + Quote(a);
+    const std::string out = Path("stdout.txt"), err = Path("stderr.txt");
+    cmd += " >" + Quote(out) + " 2>" + Quote(err) + " </dev/null";
+    CliResult r;
+    const int rc = std::system(cmd.c_str());
+    r.code = WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+    r.out = Slurp(out);
+    r.err = Slurp(err);
+    return r;
+  }
+
+  static server::BlendSegServer* server_;
+  std::filesystem::path dir_;
+};
+
+server::BlendSegServer* CliBinaryTest::server_ = nullptr;
+
+Mesh SmallRoundedBox() {
+  RoundedBoxSpec spec;
+  spec.size = Eigen::Vector3d(40, 30, 20);
+  spec.radius = 4;
+  spec.edge_length = 2.5;
+  return MakeRoundedBox(spec).mesh;
+}
+
+TEST_F(CliBinaryTest, SegmentWritesResultAndSegmentationAndExitsZero) {
+  const Mesh mesh = SmallRoundedBox();
+  ASSERT_THAT(WriteMeshFile(Path("part.obj"), mesh), IsOk());
+  const CliResult r = Blendseg({"segment", Path("part.obj"), "--server", Target(), "--out",
+                          Path("out"), "--option", "initial_labelling.sigma1=0.3"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  // Not a terminal: one plain line per stage start and finish.
+  EXPECT_THAT(r.err, HasSubstr("stage decode started\n"));
+  EXPECT_THAT(r.err, HasSubstr("stage curvature finished in "));
+  EXPECT_THAT(r.err, ::testing::Not(HasSubstr("\r")));
+  EXPECT_THAT(r.out, HasSubstr("patches  "));
+  EXPECT_THAT(r.out, HasSubstr(Path("out/result.json")));
+
+  absl::StatusOr<JsonValue> doc = ParseJsonFile(Path("out/result.json"));
+  ASSERT_THAT(doc, IsOk());
+  EXPECT_EQ((*doc)["face_patch"].array.size(), mesh.num_faces());
+  EXPECT_EQ((*doc)["mesh"]["faces"].number, static_cast<double>(mesh.num_faces()));
+  EXPECT_GE((*doc)["patches"].array.size(), 1u);
+  absl::StatusOr<Mesh> seg = ReadMeshFile(Path("out/segmentation.ply"));
+  ASSERT_THAT(seg, IsOk());
+  EXPECT_EQ(seg->faces, mesh.faces);
+}
+
+TEST_F(CliBinaryTest, GarbageDracoExitsOneWithInvalidArgument) {
+  {
+    std::ofstream f(Path("garbage.drc"), std::ios::binary);
+    f << "DRACO? no: just some bytes that are not a mesh";
+  }
+  const CliResult r = Blendseg({"segment", Path("garbage.drc"), "--server", Target(), "--out",
+                          Path("out")});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_THAT(r.err, HasSubstr("error: INVALID_ARGUMENT: "));
+  EXPECT_FALSE(std::filesystem::exists(Path("out/result.json")));
+}
+
+TEST_F(CliBinaryTest, OptionRejectedByTheServerExitsOneWithItsMessage) {
+  ASSERT_THAT(WriteMeshFile(Path("part.ply"), SmallRoundedBox()), IsOk());
+  const CliResult r = Blendseg({"segment", Path("part.ply"), "--server", Target(), "--out",
+                          Path("out"), "--option", "initial_labelling.sigma1=-1"});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_THAT(r.err, HasSubstr("error: INVALID_ARGUMENT: "));
+  EXPECT_THAT(r.err, HasSubstr("sigma1"));
+}
+
+TEST_F(CliBinaryTest, UnknownOptionExitsTwo) {
+  const CliResult r = Blendseg({"segment", Path("part.ply"), "--server", Target(), "--out",
+                          Path("out"), "--option", "curvature.radius=3"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_THAT(r.err, HasSubstr("unknown option 'curvature.radius'"));
+  EXPECT_THAT(r.err, HasSubstr("curvature.neighbourhood_radius"));
+}
+
+TEST_F(CliBinaryTest, HealthAndInfoExitZero) {
+  CliResult r = Blendseg({"health", "--server", Target()});
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("SERVING"));
+  r = Blendseg({"info", "--server", Target()});
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("curvature.neighbourhood_radius = "));
+}
+
+TEST_F(CliBinaryTest, SampleWritesTheRoundedBoxWithTrueLabels) {
+  const CliResult r = Blendseg({"sample", Path("sample.ply")});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("26 true patches"));
+  absl::StatusOr<Mesh> mesh = ReadMeshFile(Path("sample.ply"));
+  ASSERT_THAT(mesh, IsOk());
+  const LabelledMesh expected = MakeRoundedBox(RoundedBoxSpec{});
+  EXPECT_EQ(mesh->faces, expected.mesh.faces);
+  const std::string header = Slurp(Path("sample.ply")).substr(0, 400);
+  EXPECT_THAT(header, HasSubstr("property int patch"));
+  EXPECT_THAT(header, HasSubstr("property int class"));
+}
+
+}  // namespace
+}  // namespace blendseg::client

@@ -1,0 +1,3 @@
+blendseg_add_test(curvature_test
+  SOURCES curvature_test.cc
+  LIBS blendseg_curvature blendseg_shapes)

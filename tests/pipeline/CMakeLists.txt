@@ -1,0 +1,3 @@
+blendseg_add_test(pipeline_test
+  SOURCES segment_test.cc
+  LIBS blendseg_lib)

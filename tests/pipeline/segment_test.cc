@@ -1,0 +1,143 @@
+// The segmentation driver end to end on the rounded box, with its progress,
+// timings, repairs and invariance to units and pose.
+#include "pipeline/segment.h"
+
+#include <map>
+#include <set>
+
+#include <Eigen/Geometry>
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include "shapes/shapes.h"
+#include "testing/status_matchers.h"
+
+namespace blendseg {
+namespace {
+
+using ::blendseg::testing::IsOk;
+using ::blendseg::testing::StatusIs;
+using ::testing::HasSubstr;
+
+LabelledMesh TestBox() {
+  RoundedBoxSpec spec;
+  spec.size = {100, 60, 40};
+  spec.radius = 6;
+  spec.edge_length = 2.0;
+  return MakeRoundedBox(spec);
+}
+
+absl::StatusOr<SegmentResult> Segment(const Mesh& mesh, const RunContext& context = {}) {
+  return RunSegmentation(mesh, SegmentOptions{}, SegmentOutputs{}, MeshLimits{}, context);
+}
+
+TEST(SegmentTest, RoundedBoxPlanesBecomeSixPlanePatches) {
+  const LabelledMesh box = TestBox();
+  auto result = Segment(box.mesh);
+  ASSERT_THAT(result, IsOk());
+  ASSERT_EQ(result->face_patch.size(), box.mesh.faces.size());
+  // Each true plane is covered mostly (by area) by one predicted plane patch
+  // with the right normal.
+  for (int32_t plane = 0; plane < 6; ++plane) {
+    SCOPED_TRACE(plane);
+    std::map<int32_t, double> area_by_patch;
+    double total = 0;
+    for (size_t f = 0; f < box.face_patch.size(); ++f) {
+      if (box.face_patch[f] != plane) continue;
+      const double a = FaceArea(box.mesh, static_cast<int32_t>(f));
+      area_by_patch[result->face_patch[f]] += a;
+      total += a;
+    }
+    auto best = std::max_element(area_by_patch.begin(), area_by_patch.end(),
+                                 [](auto& x, auto& y) { return x.second < y.second; });
+    EXPECT_GT(best->second / total, 0.95);
+    const Patch& patch = result->patches[best->first];
+    ASSERT_EQ(patch.patch_class, PatchClass::kPlane);
+    const auto& params = std::get<PlaneParams>(patch.params);
+    Eigen::Vector3d expected = Eigen::Vector3d::Zero();
+    expected[plane / 2] = plane % 2 ? 1 : -1;
+    EXPECT_GT(params.normal.dot(expected), 1 - 1e-9);
+    EXPECT_LT(patch.rms_error, 1e-9);
+  }
+}
+
+TEST(SegmentTest, ReportsEveryStageInOrderWithProgressFromZeroToOne) {
+  const LabelledMesh box = TestBox();
+  std::vector<std::pair<Stage, double>> events;
+  RunContext context;
+  context.progress = [&](Stage stage, double fraction, std::string_view) {
+    events.emplace_back(stage, fraction);
+  };
+  auto result = Segment(box.mesh, context);
+  ASSERT_THAT(result, IsOk());
+  ASSERT_FALSE(events.empty());
+  for (size_t i = 1; i < events.size(); ++i) {
+    ASSERT_LE(static_cast<int>(events[i - 1].first), static_cast<int>(events[i].first));
+    if (events[i - 1].first == events[i].first) ASSERT_LE(events[i - 1].second, events[i].second);
+  }
+  std::vector<Stage> timed;
+  for (const StageTiming& t : result->timings) timed.push_back(t.stage);
+  EXPECT_THAT(timed, ::testing::ElementsAre(Stage::kRepair, Stage::kCurvature,
+                                            Stage::kInitialLabelling, Stage::kPatches,
+                                            Stage::kFitting));
+}
+
+TEST(SegmentTest, SameLabelsAfterScalingAndRigidMotion) {
+  const LabelledMesh box = TestBox();
+  auto reference = Segment(box.mesh);
+  ASSERT_THAT(reference, IsOk());
+  const Eigen::Matrix3d rotation =
+      Eigen::AngleAxisd(2.3, Eigen::Vector3d(3, -1, 2).normalized()).toRotationMatrix();
+  for (double scale : {1e-3, 1.0, 1e3}) {
+    SCOPED_TRACE(scale);
+    Mesh moved = box.mesh;
+    for (Eigen::Vector3d& p : moved.positions) {
+      p = rotation * (scale * p) + scale * Eigen::Vector3d(-40, 7, 1000);
+    }
+    auto result = Segment(moved);
+    ASSERT_THAT(result, IsOk());
+    EXPECT_EQ(result->face_patch, reference->face_patch);
+    ASSERT_EQ(result->patches.size(), reference->patches.size());
+    for (size_t p = 0; p < result->patches.size(); ++p) {
+      EXPECT_EQ(result->patches[p].patch_class, reference->patches[p].patch_class);
+      EXPECT_NEAR(result->patches[p].area, reference->patches[p].area * scale * scale,
+                  1e-9 * reference->patches[p].area * scale * scale);
+    }
+  }
+}
+
+TEST(SegmentTest, DroppedFacesStillGetAPatch) {
+  LabelledMesh box = TestBox();
+  const size_t original_faces = box.mesh.faces.size();
+  box.mesh.faces.push_back(box.mesh.faces[10]);  // duplicate
+  const Triangle& t = box.mesh.faces[20];
+  box.mesh.faces.push_back({t[0], t[0], t[1]});  // zero area
+  auto result = Segment(box.mesh);
+  ASSERT_THAT(result, IsOk());
+  ASSERT_EQ(result->face_patch.size(), original_faces + 2);
+  EXPECT_EQ(result->face_patch[original_faces], result->face_patch[10]);
+  std::set<RepairKind> kinds;
+  for (const RepairAction& a : result->repairs) kinds.insert(a.kind);
+  EXPECT_TRUE(kinds.count(RepairKind::kDroppedDuplicateFaces));
+  EXPECT_TRUE(kinds.count(RepairKind::kDroppedZeroAreaFaces));
+  EXPECT_EQ(result->statistics.working_faces, static_cast<int64_t>(original_faces));
+}
+
+TEST(SegmentTest, CancelledRunStopsWithCancelled) {
+  const LabelledMesh box = TestBox();
+  CancelToken token;
+  token.Cancel();
+  RunContext context;
+  context.cancel = &token;
+  EXPECT_THAT(Segment(box.mesh, context), StatusIs(absl::StatusCode::kCancelled, HasSubstr("during")));
+}
+
+TEST(SegmentTest, OutOfRangeOptionIsInvalidArgument) {
+  SegmentOptions options;
+  options.initial_labelling.sigma1 = -1;
+  EXPECT_THAT(ValidateSegmentOptions(options),
+              StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("initial_labelling.sigma1")));
+}
+
+}  // namespace
+}  // namespace blendseg
