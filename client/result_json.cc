@@ -275,6 +275,18 @@ absl::Status WriteResultJson(std::ostream& out, const SegmentReply& reply,
   w.Uint(s.working_faces());
   w.Key("patches");
   w.Uint(s.patches());
+  w.Key("superfacets");
+  w.Uint(s.superfacets());
+  w.Key("superfacet_iterations");
+  w.Uint(s.superfacet_iterations());
+  w.Key("superfacets_converged");
+  w.Bool(s.superfacets_converged());
+  w.Key("instances");
+  w.Uint(s.instances());
+  w.Key("noise_sigma");
+  w.Double(s.noise_sigma());
+  w.Key("fit_tolerance");
+  w.Double(s.fit_tolerance());
   w.EndObject();
 
   if (!reply.face_initial_class.empty()) {

@@ -13,11 +13,12 @@ add_library(blendseg_mesh STATIC
   mesh/mesh.cc
   mesh/face_graph.cc
   mesh/part_scale.cc
+  mesh/noise.cc
   mesh/mesh_io.cc
   mesh/draco_codec.cc
   mesh/repair.cc)
 target_link_libraries(blendseg_mesh PUBLIC blendseg_common Eigen3::Eigen draco::draco
-                      absl::flat_hash_map absl::str_format PRIVATE CGAL::CGAL)
+                      absl::flat_hash_map absl::str_format PRIVATE CGAL::CGAL TBB::tbb)
 
 add_library(blendseg_patches STATIC
   patches/patch.cc
@@ -48,12 +49,20 @@ add_library(blendseg_superfacet_labelling STATIC
 target_link_libraries(blendseg_superfacet_labelling PUBLIC blendseg_superfacets blendseg_labelling)
 
 add_library(blendseg_fitting STATIC
-  fitting/plane_fit.cc)
+  fitting/plane_fit.cc
+  fitting/primitive_fit.cc)
 target_link_libraries(blendseg_fitting PUBLIC blendseg_mesh blendseg_patches)
+
+add_library(blendseg_refinement STATIC
+  refinement/fit_regions.cc
+  refinement/blend_roles.cc)
+target_link_libraries(blendseg_refinement PUBLIC blendseg_fitting blendseg_patches
+                      blendseg_labelling absl::flat_hash_map PRIVATE TBB::tbb)
 
 add_library(blendseg_pipeline STATIC
   pipeline/segment.cc)
-target_link_libraries(blendseg_pipeline PUBLIC blendseg_fitting blendseg_patches blendseg_labelling
+target_link_libraries(blendseg_pipeline PUBLIC blendseg_refinement blendseg_superfacet_labelling
+                      blendseg_superfacets blendseg_fitting blendseg_patches blendseg_labelling
                       blendseg_curvature blendseg_mesh)
 
 add_library(blendseg_lib INTERFACE)

@@ -132,6 +132,52 @@ absl::StatusOr<SegmentOptions> OptionsFromProto(const v1::SegmentOptions& option
   if (labelling.has_sigma1()) out.initial_labelling.sigma1 = labelling.sigma1();
   if (labelling.has_beta1()) out.initial_labelling.beta1 = labelling.beta1();
   if (labelling.has_xi()) out.initial_labelling.xi = labelling.xi();
+
+  const v1::SuperfacetOptions& superfacets = options.superfacets();
+  if (superfacets.has_lambda()) out.superfacets.lambda = superfacets.lambda();
+  if (superfacets.has_alpha()) out.superfacets.alpha = superfacets.alpha();
+  if (superfacets.has_eps_same()) out.superfacets.eps_same = superfacets.eps_same();
+  if (superfacets.has_eps_different()) out.superfacets.eps_different = superfacets.eps_different();
+  if (superfacets.has_max_iterations()) {
+    out.superfacets.max_iterations = superfacets.max_iterations();
+  }
+  if (superfacets.has_converged_fraction()) {
+    out.superfacets.converged_fraction = superfacets.converged_fraction();
+  }
+
+  const v1::SuperfacetLabellingOptions& sl = options.superfacet_labelling();
+  SuperfacetLabellingOptions& sl_out = out.superfacet_labelling;
+  if (sl.has_sigma()) sl_out.sigma = sl.sigma();
+  if (sl.has_beta()) sl_out.beta = sl.beta();
+  if (sl.has_xi()) sl_out.xi = sl.xi();
+  if (sl.has_k3_variance_scale()) sl_out.k3_variance_scale = sl.k3_variance_scale();
+  if (sl.has_instance_angle()) sl_out.instance_angle = sl.instance_angle();
+  if (sl.has_instance_curvature()) sl_out.instance_curvature = sl.instance_curvature();
+
+  switch (options.patch_method()) {
+    case v1::PATCH_METHOD_UNSPECIFIED:
+    case v1::PATCH_METHOD_FIT_DRIVEN: out.patch_method = PatchMethod::kFitDriven; break;
+    case v1::PATCH_METHOD_PAPER: out.patch_method = PatchMethod::kPaper; break;
+    default:
+      return absl::InvalidArgumentError(
+          absl::StrCat("patch_method ", static_cast<int>(options.patch_method()), " is unknown"));
+  }
+
+  const v1::RefinementOptions& refinement = options.refinement();
+  FitRegionOptions& r_out = out.refinement;
+  if (refinement.has_noise_factor()) r_out.noise_factor = refinement.noise_factor();
+  if (refinement.has_tolerance_floor()) r_out.tolerance_floor = refinement.tolerance_floor();
+  if (refinement.has_normal_tolerance()) r_out.normal_tolerance = refinement.normal_tolerance();
+  if (refinement.has_inlier_fraction()) r_out.inlier_fraction = refinement.inlier_fraction();
+  if (refinement.has_min_region_faces()) r_out.min_region_faces = refinement.min_region_faces();
+  if (refinement.has_sharp_angle()) r_out.sharp_angle = refinement.sharp_angle();
+  if (refinement.has_max_rounds()) r_out.max_rounds = refinement.max_rounds();
+
+  const v1::BlendRoleOptions& roles = options.blend_roles();
+  if (roles.has_tangent_angle()) out.blend_roles.tangent_angle = roles.tangent_angle();
+  if (roles.has_tangent_angle_mesh()) out.blend_roles.tangent_angle_mesh = roles.tangent_angle_mesh();
+  if (roles.has_tangent_fraction()) out.blend_roles.tangent_fraction = roles.tangent_fraction();
+  if (roles.has_max_arc()) out.blend_roles.max_arc = roles.max_arc();
   BLENDSEG_RETURN_IF_ERROR(ValidateSegmentOptions(out));
   return out;
 }
@@ -144,6 +190,39 @@ v1::SegmentOptions OptionsToProto(const SegmentOptions& options) {
   labelling->set_sigma1(options.initial_labelling.sigma1);
   labelling->set_beta1(options.initial_labelling.beta1);
   labelling->set_xi(options.initial_labelling.xi);
+
+  v1::SuperfacetOptions* superfacets = out.mutable_superfacets();
+  superfacets->set_lambda(options.superfacets.lambda);
+  superfacets->set_alpha(options.superfacets.alpha);
+  superfacets->set_eps_same(options.superfacets.eps_same);
+  superfacets->set_eps_different(options.superfacets.eps_different);
+  superfacets->set_max_iterations(options.superfacets.max_iterations);
+  superfacets->set_converged_fraction(options.superfacets.converged_fraction);
+
+  v1::SuperfacetLabellingOptions* sl = out.mutable_superfacet_labelling();
+  sl->set_sigma(options.superfacet_labelling.sigma);
+  sl->set_beta(options.superfacet_labelling.beta);
+  sl->set_xi(options.superfacet_labelling.xi);
+  sl->set_k3_variance_scale(options.superfacet_labelling.k3_variance_scale);
+  sl->set_instance_angle(options.superfacet_labelling.instance_angle);
+  sl->set_instance_curvature(options.superfacet_labelling.instance_curvature);
+
+  out.set_patch_method(options.patch_method == PatchMethod::kPaper ? v1::PATCH_METHOD_PAPER
+                                                                   : v1::PATCH_METHOD_FIT_DRIVEN);
+  v1::RefinementOptions* refinement = out.mutable_refinement();
+  refinement->set_noise_factor(options.refinement.noise_factor);
+  refinement->set_tolerance_floor(options.refinement.tolerance_floor);
+  refinement->set_normal_tolerance(options.refinement.normal_tolerance);
+  refinement->set_inlier_fraction(options.refinement.inlier_fraction);
+  refinement->set_min_region_faces(options.refinement.min_region_faces);
+  refinement->set_sharp_angle(options.refinement.sharp_angle);
+  refinement->set_max_rounds(options.refinement.max_rounds);
+
+  v1::BlendRoleOptions* roles = out.mutable_blend_roles();
+  roles->set_tangent_angle(options.blend_roles.tangent_angle);
+  roles->set_tangent_angle_mesh(options.blend_roles.tangent_angle_mesh);
+  roles->set_tangent_fraction(options.blend_roles.tangent_fraction);
+  roles->set_max_arc(options.blend_roles.max_arc);
   return out;
 }
 
@@ -288,6 +367,13 @@ absl::StatusOr<std::vector<v1::SegmentResultPart>> ResultToProto(const SegmentRe
   statistics->set_input_vertices(static_cast<uint64_t>(result.statistics.input_vertices));
   statistics->set_working_faces(static_cast<uint64_t>(result.statistics.working_faces));
   statistics->set_patches(num_patches);
+  statistics->set_superfacets(static_cast<uint64_t>(result.statistics.superfacets));
+  statistics->set_superfacet_iterations(
+      static_cast<uint32_t>(result.statistics.superfacet_iterations));
+  statistics->set_superfacets_converged(result.statistics.superfacets_converged);
+  statistics->set_instances(static_cast<uint64_t>(result.statistics.instances));
+  statistics->set_noise_sigma(result.statistics.noise_sigma);
+  statistics->set_fit_tolerance(result.statistics.fit_tolerance);
   summary->set_patch_count(num_patches);
   used += DelimitedFieldSize(summary->ByteSizeLong());
 

@@ -14,7 +14,9 @@ function(blendseg_add_test name)
   target_compile_definitions(${name} PRIVATE
     BLENDSEG_SHARED_DIR="${BLENDSEG_SHARED_DIR}"
     BLENDSEG_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${ARG_LABELS}")
+  # A list value must reach set_tests_properties as one argument.
+  string(REPLACE ";" "\\;" labels "${ARG_LABELS}")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${labels}")
 endfunction()
 
 # Test folders to build; a developer can narrow it, e.g.

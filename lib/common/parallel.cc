@@ -14,7 +14,7 @@ absl::Status ParallelFor(int64_t n, const RunContext& context, Stage stage,
   const int64_t slice = std::max<int64_t>(1, (n + rounds - 1) / rounds);
   for (int64_t start = 0; start < n; start += slice) {
     if (absl::Status status = context.Check(stage); !status.ok()) return status;
-    context.Report(stage, static_cast<double>(start) / static_cast<double>(n));
+    if (start > 0) context.Report(stage, static_cast<double>(start) / static_cast<double>(n));
     const int64_t stop = std::min(n, start + slice);
     tbb::parallel_for(tbb::blocked_range<int64_t>(start, stop, 256),
                       [&body](const tbb::blocked_range<int64_t>& r) { body(r.begin(), r.end()); });

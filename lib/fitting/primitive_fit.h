@@ -98,11 +98,15 @@ struct FitOptions {
   double tukey_c = 4.685;
   // Reweighting rounds of the refinement, and Levenberg-Marquardt iterations
   // per round (caps; PrimitiveFit::converged says whether they sufficed).
+  // Each initial candidate is first screened by one short Huber round (at
+  // most 10 iterations); subsampled fits end with at most 5 rounds of one
+  // Gauss-Newton step each on the full sample.
   int max_robust_rounds = 8;
-  int max_iterations = 50;
+  int max_iterations = 20;
   // Convergence: parameter step below tolerance x (1 + size of the primitive)
-  // in the local frame (unit = RMS radius of the sample).
-  double tolerance = 1e-10;
+  // in the local frame (unit = RMS radius of the sample); a reweighting round
+  // converges when it moves the parameters by less than 10 x that.
+  double tolerance = 1e-8;
   // Larger samples are first fitted on this many points (stratified by index,
   // deterministic), then polished on all. 0 = always use every point.
   int max_subsample = 2048;
@@ -115,7 +119,7 @@ using PrimitiveFitParams =
     std::variant<PlaneParams, SphereParams, CylinderParams, ConeParams, TorusParams>;
 
 // PrimitiveFit: the fitted primitive in the sample's coordinates.
-//  - plane: point = weighted centroid, normal oriented along the sample's
+//  - plane: point = the weighted centroid's foot on the plane, normal along the sample's
 //    normals (as they are given: no flip), else sign canonical (see below);
 //  - sphere: centre, radius;
 //  - cylinder: axis_point = the axis point closest to the weighted centroid;

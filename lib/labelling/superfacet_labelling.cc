@@ -22,7 +22,15 @@ constexpr double kPinnedCost = 1e3;
 
 double Gaussian(double x, double sigma) { return std::exp(-x * x / (2 * sigma * sigma)); }
 
-absl::Status ValidateOptions(const SuperfacetLabellingOptions& o) {
+
+Eigen::Vector3d Aligned(const Eigen::Vector3d& v, const Eigen::Vector3d& reference) {
+  return v.dot(reference) >= 0 ? v : Eigen::Vector3d(-v);
+}
+
+
+}  // namespace
+
+absl::Status ValidateSuperfacetLabellingOptions(const SuperfacetLabellingOptions& o) {
   auto positive = [](double v) { return v > 0 && std::isfinite(v); };
   auto non_negative = [](double v) { return v >= 0 && std::isfinite(v); };
   if (!positive(o.sigma)) return absl::InvalidArgumentError("superfacet_labelling.sigma must be > 0");
@@ -38,19 +46,12 @@ absl::Status ValidateOptions(const SuperfacetLabellingOptions& o) {
   return absl::OkStatus();
 }
 
-Eigen::Vector3d Aligned(const Eigen::Vector3d& v, const Eigen::Vector3d& reference) {
-  return v.dot(reference) >= 0 ? v : Eigen::Vector3d(-v);
-}
-
-
-}  // namespace
-
 absl::StatusOr<SuperfacetLabelling> RunSuperfacetLabelling(
     const Mesh& mesh, const FaceGraph& graph, const FaceCurvature& curvature,
     const std::vector<InitialClass>& face_class, const Superfacets& superfacets,
     const InitialLabellingOptions& initial, const SuperfacetLabellingOptions& options,
     const RunContext& context) {
-  if (absl::Status status = ValidateOptions(options); !status.ok()) return status;
+  if (absl::Status status = ValidateSuperfacetLabellingOptions(options); !status.ok()) return status;
   const int32_t num_faces = static_cast<int32_t>(mesh.faces.size());
   const int32_t count = superfacets.count;
   const double length = initial.curvature_length * PartDiameter(mesh);

@@ -82,6 +82,9 @@ absl::StatusOr<SuperfacetLabelling> RunSuperfacetLabelling(
     const InitialLabellingOptions& initial, const SuperfacetLabellingOptions& options,
     const RunContext& context);
 
+// ValidateSuperfacetLabellingOptions names the first option out of range (INVALID_ARGUMENT).
+absl::Status ValidateSuperfacetLabellingOptions(const SuperfacetLabellingOptions& options);
+
 }  // namespace blendseg
 
 #endif  // BLENDSEG_LABELLING_SUPERFACET_LABELLING_H_

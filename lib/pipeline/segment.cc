@@ -3,11 +3,13 @@
 #include <cmath>
 #include <cstring>
 #include <string>
+#include <optional>
 #include <unordered_map>
+#include <variant>
 
 #include "absl/strings/str_cat.h"
 #include "common/status_macros.h"
-#include "fitting/plane_fit.h"
+#include "fitting/primitive_fit.h"
 #include "mesh/face_graph.h"
 #include "patches/components.h"
 
@@ -26,15 +28,6 @@ absl::Status RequireNonNegative(double value, const char* name) {
     return absl::InvalidArgumentError(absl::StrCat(name, " must be >= 0, got ", value));
   }
   return absl::OkStatus();
-}
-
-PatchClass ClassOfInitialLabel(InitialClass label) {
-  switch (label) {
-    case InitialClass::kQuadric: return PatchClass::kPlane;
-    case InitialClass::kBlend: return PatchClass::kBlend;
-    case InitialClass::kIrregular: return PatchClass::kFreeform;
-  }
-  return PatchClass::kFreeform;
 }
 
 // Key of a position by its bits (welding in repair is bitwise too).
@@ -92,6 +85,118 @@ std::vector<T> ToInputFaces(const Mesh& input, const RepairedMesh& repaired,
   return out;
 }
 
+
+// The paper's patches (PATCH_METHOD_PAPER): the stage-3 instances, each
+// fitted with the primitive of its label ("other quadric": whichever of the
+// five fits best); blend instances are blends, without fitted parameters
+// until blend fitting.
+struct PaperPatches {
+  std::vector<int32_t> face_patch;
+  std::vector<Patch> patches;
+};
+
+std::optional<PrimitiveType> TypeOfLabel(SurfaceLabel label) {
+  switch (label) {
+    case SurfaceLabel::kPlane: return PrimitiveType::kPlane;
+    case SurfaceLabel::kSphere: return PrimitiveType::kSphere;
+    case SurfaceLabel::kCylinder: return PrimitiveType::kCylinder;
+    case SurfaceLabel::kCone: return PrimitiveType::kCone;
+    case SurfaceLabel::kOtherQuadric:
+    case SurfaceLabel::kBlend: return std::nullopt;
+  }
+  return std::nullopt;
+}
+
+PatchClass ClassOfType(PrimitiveType type) {
+  switch (type) {
+    case PrimitiveType::kPlane: return PatchClass::kPlane;
+    case PrimitiveType::kSphere: return PatchClass::kSphere;
+    case PrimitiveType::kCylinder: return PatchClass::kCylinder;
+    case PrimitiveType::kCone: return PatchClass::kCone;
+    case PrimitiveType::kTorus: return PatchClass::kTorus;
+  }
+  return PatchClass::kFreeform;
+}
+
+FitSample SampleOfFaces(const Mesh& mesh, const std::vector<int32_t>& faces) {
+  FitSample sample;
+  std::unordered_map<int32_t, int32_t> slot;
+  for (int32_t f : faces) {
+    const Eigen::Vector3d n = FaceNormal(mesh, f);
+    const double a = FaceArea(mesh, f);
+    for (int32_t v : mesh.faces[f]) {
+      auto [it, inserted] = slot.emplace(v, static_cast<int32_t>(sample.points.size()));
+      if (inserted) {
+        sample.points.push_back(mesh.positions[v]);
+        sample.normals.push_back(Eigen::Vector3d::Zero());
+        sample.weights.push_back(0);
+      }
+      sample.normals[it->second] += a * n;
+      sample.weights[it->second] += a / 3;
+    }
+  }
+  for (Eigen::Vector3d& n : sample.normals) {
+    n = n.squaredNorm() > 0 ? Eigen::Vector3d(n.normalized()) : Eigen::Vector3d::UnitZ();
+  }
+  return sample;
+}
+
+absl::StatusOr<PaperPatches> MakePaperPatches(const Mesh& mesh, const FaceGraph& graph,
+                                              const Superfacets& superfacets,
+                                              const SuperfacetLabelling& labelling,
+                                              const RunContext& context,
+                                              std::vector<StageTiming>* timings) {
+  StageTimer patches_timer(context, Stage::kPatches, timings);
+  std::vector<int32_t> instance(mesh.faces.size());
+  for (size_t f = 0; f < instance.size(); ++f) {
+    instance[f] = labelling.superfacet_instance[superfacets.face_superfacet[f]];
+  }
+  // Instances numbered by lowest face, split into connected pieces.
+  const Components pieces = LabelComponents(graph, instance);
+  PaperPatches out;
+  out.face_patch = pieces.face_component;
+  std::vector<std::vector<int32_t>> faces(pieces.count);
+  for (size_t f = 0; f < instance.size(); ++f) faces[pieces.face_component[f]].push_back(f);
+  patches_timer.Finish(absl::StrCat(pieces.count, " patches"));
+
+  StageTimer fitting_timer(context, Stage::kFitting, timings);
+  out.patches.resize(pieces.count);
+  for (int32_t p = 0; p < pieces.count; ++p) {
+    if (absl::Status s = context.Check(Stage::kFitting); !s.ok()) return s;
+    Patch& patch = out.patches[p];
+    patch.id = p;
+    patch.face_count = static_cast<int64_t>(faces[p].size());
+    for (int32_t f : faces[p]) patch.area += FaceArea(mesh, f);
+    const SurfaceLabel label = labelling.instance_label[instance[faces[p][0]]];
+    if (label == SurfaceLabel::kBlend) {
+      patch.patch_class = PatchClass::kBlend;
+      patch.params = BlendParams{};
+      continue;
+    }
+    const FitSample sample = SampleOfFaces(mesh, faces[p]);
+    std::optional<PrimitiveFit> best;
+    for (PrimitiveType type : {PrimitiveType::kPlane, PrimitiveType::kSphere,
+                               PrimitiveType::kCylinder, PrimitiveType::kCone,
+                               PrimitiveType::kTorus}) {
+      const std::optional<PrimitiveType> wanted = TypeOfLabel(label);
+      if (wanted && *wanted != type) continue;
+      absl::StatusOr<PrimitiveFit> fit = FitPrimitive(sample, type);
+      if (fit.ok() && (!best || fit->rms < best->rms)) best = *std::move(fit);
+    }
+    if (!best) {
+      patch.patch_class = PatchClass::kFreeform;
+      continue;
+    }
+    patch.patch_class = ClassOfType(best->type);
+    patch.rms_error = best->rms;
+    patch.max_error = best->max;
+    patch.params = std::visit([](const auto& params) -> PrimitiveParams { return params; },
+                              best->params);
+  }
+  fitting_timer.Finish();
+  return out;
+}
+
 }  // namespace
 
 absl::Status ValidateSegmentOptions(const SegmentOptions& options) {
@@ -103,6 +208,20 @@ absl::Status ValidateSegmentOptions(const SegmentOptions& options) {
   BLENDSEG_RETURN_IF_ERROR(RequirePositive(initial.sigma1, "initial_labelling.sigma1"));
   BLENDSEG_RETURN_IF_ERROR(RequireNonNegative(initial.beta1, "initial_labelling.beta1"));
   BLENDSEG_RETURN_IF_ERROR(RequireNonNegative(initial.xi, "initial_labelling.xi"));
+  BLENDSEG_RETURN_IF_ERROR(ValidateSuperfacetOptions(options.superfacets));
+  BLENDSEG_RETURN_IF_ERROR(ValidateSuperfacetLabellingOptions(options.superfacet_labelling));
+  BLENDSEG_RETURN_IF_ERROR(ValidateFitRegionOptions(options.refinement));
+  const BlendRoleOptions& roles = options.blend_roles;
+  BLENDSEG_RETURN_IF_ERROR(RequirePositive(roles.tangent_angle, "blend_roles.tangent_angle"));
+  BLENDSEG_RETURN_IF_ERROR(
+      RequirePositive(roles.tangent_angle_mesh, "blend_roles.tangent_angle_mesh"));
+  BLENDSEG_RETURN_IF_ERROR(
+      RequirePositive(roles.tangent_fraction, "blend_roles.tangent_fraction"));
+  BLENDSEG_RETURN_IF_ERROR(RequirePositive(roles.max_arc, "blend_roles.max_arc"));
+  if (options.patch_method != PatchMethod::kPaper &&
+      options.patch_method != PatchMethod::kFitDriven) {
+    return absl::InvalidArgumentError("patch_method must be PAPER or FIT_DRIVEN");
+  }
   return absl::OkStatus();
 }
 
@@ -138,44 +257,54 @@ absl::StatusOr<SegmentResult> RunSegmentation(const Mesh& input, const SegmentOp
       RunInitialLabelling(mesh, graph, curvature, options.initial_labelling, context));
   initial_timer.Finish();
 
-  // Patches: connected components of the stage-1 classes.
-  StageTimer patches_timer(context, Stage::kPatches, &result.timings);
-  std::vector<int32_t> labels(initial.face_class.size());
-  for (size_t f = 0; f < labels.size(); ++f) labels[f] = static_cast<int32_t>(initial.face_class[f]);
-  const Components components = LabelComponents(graph, labels);
-  std::vector<std::vector<int32_t>> patch_faces(components.count);
-  for (size_t f = 0; f < mesh.faces.size(); ++f) {
-    patch_faces[components.face_component[f]].push_back(static_cast<int32_t>(f));
-  }
-  result.patches.resize(components.count);
-  for (int32_t p = 0; p < components.count; ++p) {
-    Patch& patch = result.patches[p];
-    patch.id = p;
-    patch.patch_class = ClassOfInitialLabel(initial.face_class[patch_faces[p][0]]);
-    patch.face_count = static_cast<int64_t>(patch_faces[p].size());
-    for (int32_t f : patch_faces[p]) patch.area += FaceArea(mesh, f);
-  }
-  patches_timer.Finish(absl::StrCat(components.count, " patches"));
-  BLENDSEG_RETURN_IF_ERROR(context.Check(Stage::kPatches));
+  // Stage 2: superfacets.
+  StageTimer superfacet_timer(context, Stage::kSuperfacets, &result.timings);
+  BLENDSEG_ASSIGN_OR_RETURN(
+      Superfacets superfacets,
+      BuildSuperfacets(mesh, graph, initial.face_class, options.superfacets, context));
+  result.statistics.superfacets = superfacets.count;
+  result.statistics.superfacet_iterations = superfacets.iterations;
+  result.statistics.superfacets_converged = superfacets.converged;
+  superfacet_timer.Finish(absl::StrCat(superfacets.count, " superfacets, ", superfacets.iterations,
+                                       " iterations"));
 
-  // Fitting: planes get their least-squares plane; the other classes get
-  // their primitives from the fitting stages that follow.
-  StageTimer fitting_timer(context, Stage::kFitting, &result.timings);
-  for (Patch& patch : result.patches) {
-    if (patch.patch_class == PatchClass::kPlane) {
-      const PlaneParams plane = FitPlaneToFaces(mesh, patch_faces[patch.id]);
-      const FitErrors errors = PlaneErrors(mesh, patch_faces[patch.id], plane);
-      patch.params = plane;
-      patch.rms_error = errors.rms;
-      patch.max_error = errors.max;
-    } else if (patch.patch_class == PatchClass::kBlend) {
-      patch.params = BlendParams{};
-    }
+  // Stage 3: five-class labelling of the superfacets, and instances.
+  StageTimer labelling_timer(context, Stage::kSuperfacetLabelling, &result.timings);
+  BLENDSEG_ASSIGN_OR_RETURN(
+      SuperfacetLabelling labelling,
+      RunSuperfacetLabelling(mesh, graph, curvature, initial.face_class, superfacets,
+                             options.initial_labelling, options.superfacet_labelling, context));
+  result.statistics.instances = labelling.instance_count;
+  labelling_timer.Finish(absl::StrCat(labelling.instance_count, " instances"));
+
+  std::vector<int32_t> face_patch;
+  if (options.patch_method == PatchMethod::kPaper) {
+    BLENDSEG_ASSIGN_OR_RETURN(PaperPatches paper,
+                              MakePaperPatches(mesh, graph, superfacets, labelling, context,
+                                               &result.timings));
+    face_patch = std::move(paper.face_patch);
+    result.patches = std::move(paper.patches);
+  } else {
+    // Patches: superfacets refined by fitting.
+    StageTimer patches_timer(context, Stage::kPatches, &result.timings);
+    BLENDSEG_ASSIGN_OR_RETURN(
+        FitRegions regions,
+        RefineRegionsByFitting(mesh, graph, superfacets.face_superfacet, initial.face_class,
+                               options.refinement, context));
+    result.statistics.noise_sigma = regions.noise;
+    result.statistics.fit_tolerance = regions.tolerance;
+    patches_timer.Finish(absl::StrCat(regions.regions.size(), " patches"));
+
+    // Fitting results and roles.
+    StageTimer fitting_timer(context, Stage::kFitting, &result.timings);
+    BLENDSEG_ASSIGN_OR_RETURN(result.patches,
+                              ClassifyPatches(mesh, graph, regions, options.blend_roles, context));
+    face_patch = std::move(regions.face_region);
+    fitting_timer.Finish();
   }
-  fitting_timer.Finish();
 
   // Back to the input's face order.
-  result.face_patch = ToInputFaces(input, repaired, components.face_component, 0);
+  result.face_patch = ToInputFaces(input, repaired, face_patch, 0);
   if (outputs.face_initial_class) {
     std::vector<uint8_t> classes(initial.face_class.size());
     for (size_t f = 0; f < classes.size(); ++f) classes[f] = static_cast<uint8_t>(initial.face_class[f]);

@@ -13,14 +13,31 @@
 #include "labelling/initial_labelling.h"
 #include "mesh/mesh.h"
 #include "mesh/repair.h"
+#include "labelling/superfacet_labelling.h"
 #include "patches/patch.h"
+#include "refinement/blend_roles.h"
+#include "refinement/fit_regions.h"
+#include "superfacets/superfacets.h"
 
 namespace blendseg {
+
+// How patches are formed from stages 1-3 (see blendseg.v1.PatchMethod).
+enum class PatchMethod {
+  // Stage-3 instances, each fitted with its label's primitive.
+  kPaper = 1,
+  // Superfacets refined by fitting; blends by role. Default.
+  kFitDriven = 2,
+};
 
 struct SegmentOptions {
   RepairOptions repair;
   CurvatureOptions curvature;
   InitialLabellingOptions initial_labelling;
+  SuperfacetOptions superfacets;
+  SuperfacetLabellingOptions superfacet_labelling;
+  PatchMethod patch_method = PatchMethod::kFitDriven;
+  FitRegionOptions refinement;
+  BlendRoleOptions blend_roles;
 };
 
 // What per-face arrays to compute into the result (patches always are).
@@ -33,6 +50,12 @@ struct SegmentStatistics {
   int64_t input_faces = 0;
   int64_t input_vertices = 0;
   int64_t working_faces = 0;
+  int64_t superfacets = 0;
+  int superfacet_iterations = 0;
+  bool superfacets_converged = false;
+  int64_t instances = 0;
+  double noise_sigma = 0;    // estimated by the refinement (length)
+  double fit_tolerance = 0;  // distance tolerance it used (length)
 };
 
 struct SegmentResult {

@@ -29,7 +29,10 @@ constexpr double kInfinity = std::numeric_limits<double>::infinity();
 using HeapEntry = std::pair<double, int32_t>;
 using MinHeap = std::priority_queue<HeapEntry, std::vector<HeapEntry>, std::greater<HeapEntry>>;
 
-absl::Status ValidateOptions(const SuperfacetOptions& o) {
+
+}  // namespace
+
+absl::Status ValidateSuperfacetOptions(const SuperfacetOptions& o) {
   if (!(o.lambda >= 1) || !std::isfinite(o.lambda)) {
     return absl::InvalidArgumentError(absl::StrCat("superfacets.lambda must be >= 1, got ", o.lambda));
   }
@@ -44,16 +47,18 @@ absl::Status ValidateOptions(const SuperfacetOptions& o) {
     return absl::InvalidArgumentError(
         absl::StrCat("superfacets.max_iterations must be >= 0, got ", o.max_iterations));
   }
+  if (!(o.converged_fraction >= 0 && o.converged_fraction < 1)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "superfacets.converged_fraction must be in [0, 1), got ", o.converged_fraction));
+  }
   return absl::OkStatus();
 }
-
-}  // namespace
 
 absl::StatusOr<Superfacets> BuildSuperfacets(const Mesh& mesh, const FaceGraph& graph,
                                              const std::vector<InitialClass>& face_class,
                                              const SuperfacetOptions& options,
                                              const RunContext& context) {
-  if (absl::Status status = ValidateOptions(options); !status.ok()) return status;
+  if (absl::Status status = ValidateSuperfacetOptions(options); !status.ok()) return status;
   const int32_t num_faces = static_cast<int32_t>(mesh.faces.size());
   Superfacets out;
   if (num_faces == 0) return out;
@@ -185,7 +190,7 @@ absl::StatusOr<Superfacets> BuildSuperfacets(const Mesh& mesh, const FaceGraph& 
     context.Report(Stage::kSuperfacets,
                    0.2 + 0.8 * (iteration + 1) / (options.max_iterations + 1.0),
                    absl::StrCat("iteration ", iteration, ": ", changed, " faces moved"));
-    if (iteration > 0 && changed == 0) {
+    if (iteration > 0 && changed <= options.converged_fraction * num_faces) {
       out.converged = true;
       break;
     }

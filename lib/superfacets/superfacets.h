@@ -30,13 +30,18 @@ struct SuperfacetOptions {
   // Lloyd iteration cap; iterations stop earlier once no face changes
   // superfacet. Default 20.
   int max_iterations = 20;
+  // Iterations also stop once at most this fraction of the faces changed
+  // superfacet in one iteration. The paper iterates until nothing changes
+  // (0); the last iterations move a handful of faces along superfacet
+  // borders, which the fitting stage redraws anyway. Default 0.002.
+  double converged_fraction = 0.002;
 };
 
 struct Superfacets {
   std::vector<int32_t> face_superfacet;  // #F, 0..count-1
   int32_t count = 0;
   int iterations = 0;       // Lloyd iterations run
-  bool converged = false;   // the last iteration changed no assignment
+  bool converged = false;   // the last iteration moved at most converged_fraction
 };
 
 // BuildSuperfacets clusters the faces. Seeds: the first seed of every
@@ -56,6 +61,9 @@ absl::StatusOr<Superfacets> BuildSuperfacets(const Mesh& mesh, const FaceGraph& 
                                              const std::vector<InitialClass>& face_class,
                                              const SuperfacetOptions& options,
                                              const RunContext& context);
+
+// ValidateSuperfacetOptions names the first option out of range (INVALID_ARGUMENT).
+absl::Status ValidateSuperfacetOptions(const SuperfacetOptions& options);
 
 }  // namespace blendseg
 

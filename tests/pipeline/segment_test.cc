@@ -78,7 +78,8 @@ TEST(SegmentTest, ReportsEveryStageInOrderWithProgressFromZeroToOne) {
   std::vector<Stage> timed;
   for (const StageTiming& t : result->timings) timed.push_back(t.stage);
   EXPECT_THAT(timed, ::testing::ElementsAre(Stage::kRepair, Stage::kCurvature,
-                                            Stage::kInitialLabelling, Stage::kPatches,
+                                            Stage::kInitialLabelling, Stage::kSuperfacets,
+                                            Stage::kSuperfacetLabelling, Stage::kPatches,
                                             Stage::kFitting));
 }
 

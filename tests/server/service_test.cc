@@ -17,6 +17,7 @@
 #include <mutex>
 #include <set>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -746,9 +747,15 @@ TEST_F(ServiceTest, JobWhoseDeadlinePassedInTheQueueNeverRuns) {
   std::future<SegmentOutcome> running = SegmentAsync(request);
   ASSERT_TRUE(gate.WaitStarted(1));
   grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(300));
+  const auto deadline = std::chrono::system_clock::now() + std::chrono::milliseconds(300);
+  context.set_deadline(deadline);
   EXPECT_THAT(client_->SegmentWithContext(&context, request),
               StatusIs(absl::StatusCode::kDeadlineExceeded, ::testing::_));
+  // The server's deadline is the client's plus the request's transit time
+  // (gRPC sends the time left), and nothing the server does before the job
+  // reaches a worker is observable. So this one wait is on the clock: once
+  // it is over, the server's deadline has certainly passed too.
+  std::this_thread::sleep_until(deadline + std::chrono::milliseconds(500));
 
   gate.Release();
   ASSERT_TRUE(Ready(running));

@@ -1,0 +1,131 @@
+#include "mesh/noise.h"
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Geometry>
+#include <tbb/enumerable_thread_specific.h>
+
+#include "common/parallel.h"
+
+namespace blendseg {
+namespace {
+
+// Lower quartile of sqrt(chi^2_k / k) for k around 12 (the typical two-ring
+// minus six parameters): the factor that turns the quartile of per-vertex
+// residual rms values into sigma.
+constexpr double kQuartileOfUnitRms = 0.83;
+constexpr int kMinRingPoints = 10;
+
+}  // namespace
+
+absl::StatusOr<double> EstimateNoiseSigma(const Mesh& mesh, const RunContext& context,
+                                          Stage stage) {
+  const int32_t num_vertices = static_cast<int32_t>(mesh.positions.size());
+  if (num_vertices == 0 || mesh.faces.empty()) return 0.0;
+
+  // Vertex -> incident faces (CSR).
+  std::vector<int32_t> start(num_vertices + 1, 0);
+  for (const Triangle& t : mesh.faces) {
+    for (int32_t v : t) ++start[v + 1];
+  }
+  for (int32_t v = 0; v < num_vertices; ++v) start[v + 1] += start[v];
+  std::vector<int32_t> incident(start.back());
+  {
+    std::vector<int32_t> fill(start.begin(), start.end() - 1);
+    for (int32_t f = 0; f < static_cast<int32_t>(mesh.faces.size()); ++f) {
+      for (int32_t v : mesh.faces[f]) incident[fill[v]++] = f;
+    }
+  }
+  std::vector<Eigen::Vector3d> face_normal_area(mesh.faces.size());
+  for (int32_t f = 0; f < static_cast<int32_t>(mesh.faces.size()); ++f) {
+    const Triangle& t = mesh.faces[f];
+    face_normal_area[f] = (mesh.positions[t[1]] - mesh.positions[t[0]])
+                              .cross(mesh.positions[t[2]] - mesh.positions[t[0]]);
+  }
+
+  std::vector<double> residual(num_vertices, -1.0);
+  struct Scratch {
+    std::vector<int32_t> stamp;
+    std::vector<int32_t> ring;
+  };
+  tbb::enumerable_thread_specific<Scratch> scratch;
+  auto fit_range = [&](int64_t begin, int64_t end) {
+    Scratch& local = scratch.local();
+    if (local.stamp.empty()) local.stamp.assign(num_vertices, -1);
+    for (int32_t v = static_cast<int32_t>(begin); v < static_cast<int32_t>(end); ++v) {
+      std::vector<int32_t>& ring = local.ring;
+      ring.clear();
+      ring.push_back(v);
+      local.stamp[v] = v;
+      Eigen::Vector3d normal = Eigen::Vector3d::Zero();
+      for (int depth = 0, head = 0; depth < 2; ++depth) {
+        const int tail = static_cast<int>(ring.size());
+        for (; head < tail; ++head) {
+          const int32_t u = ring[head];
+          for (int32_t i = start[u]; i < start[u + 1]; ++i) {
+            const int32_t f = incident[i];
+            if (u == v) normal += face_normal_area[f];
+            for (int32_t w : mesh.faces[f]) {
+              if (local.stamp[w] == v) continue;
+              local.stamp[w] = v;
+              ring.push_back(w);
+            }
+          }
+        }
+      }
+      if (static_cast<int>(ring.size()) < kMinRingPoints || normal.squaredNorm() == 0) continue;
+      const Eigen::Vector3d n = normal.normalized();
+      const Eigen::Vector3d helper =
+          std::abs(n.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+      const Eigen::Vector3d a = n.cross(helper).normalized();
+      const Eigen::Vector3d b = n.cross(a);
+      // Scale the frame by the ring's extent so the normal equations are
+      // well conditioned at any unit.
+      double extent = 0;
+      for (int32_t w : ring) extent = std::max(extent, (mesh.positions[w] - mesh.positions[v]).norm());
+      if (extent <= 0) continue;
+      Eigen::Matrix<double, 6, 6> ata = Eigen::Matrix<double, 6, 6>::Zero();
+      Eigen::Matrix<double, 6, 1> atz = Eigen::Matrix<double, 6, 1>::Zero();
+      for (int32_t w : ring) {
+        const Eigen::Vector3d d = (mesh.positions[w] - mesh.positions[v]) / extent;
+        const double x = d.dot(a), y = d.dot(b), z = d.dot(n);
+        Eigen::Matrix<double, 6, 1> row;
+        row << x * x, x * y, y * y, x, y, 1;
+        ata += row * row.transpose();
+        atz += row * z;
+      }
+      const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> solver(ata);
+      if (solver.info() != Eigen::Success) continue;
+      const Eigen::Matrix<double, 6, 1> c = solver.solve(atz);
+      if (!c.allFinite()) continue;
+      double sum2 = 0;
+      for (int32_t w : ring) {
+        const Eigen::Vector3d d = (mesh.positions[w] - mesh.positions[v]) / extent;
+        const double x = d.dot(a), y = d.dot(b), z = d.dot(n);
+        const double r = z - (c[0] * x * x + c[1] * x * y + c[2] * y * y + c[3] * x + c[4] * y + c[5]);
+        sum2 += r * r;
+      }
+      residual[v] = extent * std::sqrt(sum2 / (static_cast<double>(ring.size()) - 6));
+    }
+  };
+  // Cancellation only: the caller's stage reports its own progress.
+  RunContext quiet;
+  quiet.cancel = context.cancel;
+  if (absl::Status status = ParallelFor(num_vertices, quiet, stage, fit_range, 4); !status.ok()) {
+    return status;
+  }
+  std::vector<double> valid;
+  valid.reserve(residual.size());
+  for (double r : residual) {
+    if (r >= 0) valid.push_back(r);
+  }
+  if (valid.empty()) return 0.0;
+  const size_t quartile = valid.size() / 4;
+  std::nth_element(valid.begin(), valid.begin() + quartile, valid.end());
+  return valid[quartile] / kQuartileOfUnitRms;
+}
+
+}  // namespace blendseg

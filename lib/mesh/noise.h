@@ -1,0 +1,27 @@
+// noise.h: how far the vertices of a mesh scatter about the smooth surface
+// they sample, estimated from the mesh alone.
+#ifndef BLENDSEG_MESH_NOISE_H_
+#define BLENDSEG_MESH_NOISE_H_
+
+#include "absl/status/statusor.h"
+#include "common/stage.h"
+#include "mesh/mesh.h"
+
+namespace blendseg {
+
+// EstimateNoiseSigma returns the standard deviation of the vertices' normal
+// scatter, in the mesh's length units. At every vertex a quadric height
+// field z = f(x, y) is fitted to its two-ring in the frame of its normal;
+// curvature is absorbed by the quadric, noise is not. Sharp edges and
+// corners also leave residuals, so the estimate is the lower quartile of
+// the per-vertex residuals (corrected for the quadric's six degrees of
+// freedom and, assuming Gaussian noise, to a standard deviation) rather than
+// a mean: edges are a minority of vertices on any part. An exact CAD
+// tessellation gives about 0 (floating-point and quantisation scatter).
+// `stage` names the stage in cancellation errors; no progress is reported.
+absl::StatusOr<double> EstimateNoiseSigma(const Mesh& mesh, const RunContext& context,
+                                          Stage stage);
+
+}  // namespace blendseg
+
+#endif  // BLENDSEG_MESH_NOISE_H_

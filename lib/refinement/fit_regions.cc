@@ -1,0 +1,775 @@
+#include "refinement/fit_regions.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <queue>
+#include <string>
+#include <tuple>
+#include <utility>
+
+#include <tbb/enumerable_thread_specific.h>
+
+#include "absl/container/flat_hash_map.h"
+#include "absl/strings/str_cat.h"
+#include "common/parallel.h"
+#include "common/union_find.h"
+#include "common/status_macros.h"
+#include "mesh/noise.h"
+#include "mesh/part_scale.h"
+#include "patches/components.h"
+
+namespace blendseg {
+namespace {
+
+using Vec3 = Eigen::Vector3d;
+constexpr double kInfinity = std::numeric_limits<double>::infinity();
+constexpr int32_t kUnassigned = -1;
+
+// Model complexity: a simpler primitive that fits wins over a richer one.
+int Level(PrimitiveType type) {
+  switch (type) {
+    case PrimitiveType::kPlane: return 0;
+    case PrimitiveType::kSphere:
+    case PrimitiveType::kCylinder: return 1;
+    case PrimitiveType::kCone: return 2;
+    case PrimitiveType::kTorus: return 3;
+  }
+  return 3;
+}
+
+constexpr PrimitiveType kAllTypes[] = {PrimitiveType::kPlane, PrimitiveType::kSphere,
+                                       PrimitiveType::kCylinder, PrimitiveType::kCone,
+                                       PrimitiveType::kTorus};
+constexpr PrimitiveType kCheapTypes[] = {PrimitiveType::kPlane, PrimitiveType::kSphere,
+                                         PrimitiveType::kCylinder};
+constexpr int kMinFacesToFit = 3;
+
+// Returns from the enclosing Refiner method when the job was cancelled.
+#define BLENDSEG_CHECK_CANCEL()                                                 \
+  do {                                                                          \
+    if (absl::Status s = context_.Check(Stage::kPatches); !s.ok()) return s;    \
+  } while (false)
+
+class Refiner {
+ public:
+  Refiner(const Mesh& mesh, const FaceGraph& graph, const std::vector<InitialClass>& face_class,
+          const FitRegionOptions& options, const RunContext& context)
+      : mesh_(mesh),
+        graph_(graph),
+        face_class_(face_class),
+        options_(options),
+        context_(context),
+        num_faces_(static_cast<int32_t>(mesh.faces.size())),
+        normal_(num_faces_),
+        centroid_(num_faces_),
+        area_(num_faces_),
+        face_seen_(mesh.faces.size(), -1) {
+    for (int32_t f = 0; f < num_faces_; ++f) {
+      normal_[f] = FaceNormal(mesh, f);
+      centroid_[f] = FaceCentroid(mesh, f);
+      area_[f] = FaceArea(mesh, f);
+    }
+    diameter_ = std::max(PartDiameter(mesh), 1e-300);
+    mean_edge_ = ComputeEdgeLengthStats(mesh).mean;
+  }
+
+  absl::StatusOr<FitRegions> Run(const std::vector<int32_t>& initial) {
+    BLENDSEG_ASSIGN_OR_RETURN(noise_, EstimateNoiseSigma(mesh_, context_, Stage::kPatches));
+    // The noise level sets the distance tolerance.
+    const Components pieces = LabelComponents(graph_, initial);
+    std::vector<std::vector<int32_t>> initial_faces(pieces.count);
+    for (int32_t f = 0; f < num_faces_; ++f) {
+      initial_faces[pieces.face_component[f]].push_back(f);
+    }
+    tolerance_ = std::max(options_.noise_factor * noise_, options_.tolerance_floor * diameter_);
+    normal_tolerance_ = options_.normal_tolerance + 2.0 * noise_ / std::max(mean_edge_, 1e-300);
+
+    // Fit every superfacet, in parallel: the cheap types first; cones and
+    // tori (slow) only on superfacets that could be one surface (no sharp
+    // edge inside, one stage-1 class). The others straddle two surfaces and
+    // are sorted out on the leftovers.
+    std::vector<std::optional<PrimitiveFit>> initial_fit(pieces.count);
+    auto fit_range = [&](int64_t begin, int64_t end) {
+      for (int64_t r = begin; r < end; ++r) {
+        const std::vector<int32_t>& faces = initial_faces[r];
+        if (static_cast<int32_t>(faces.size()) < kMinFacesToFit) continue;
+        std::optional<PrimitiveFit> fit = ChooseFit(faces, FitTypes(faces, kCheapTypes));
+        if (!fit && IsSmoothAndOneClass(faces)) {
+          fit = FitAndChoose(faces, /*min_level=*/2, /*max_level=*/3);
+        }
+        initial_fit[r] = std::move(fit);
+      }
+    };
+    RunContext cancel_only;  // progress is reported here, after the loop
+    cancel_only.cancel = context_.cancel;
+    if (absl::Status s = ParallelFor(pieces.count, cancel_only, Stage::kPatches, fit_range);
+        !s.ok()) {
+      return s;
+    }
+    context_.Report(Stage::kPatches, 0.3, "superfacets fitted");
+    face_region_.assign(num_faces_, kUnassigned);
+    for (int32_t r = 0; r < pieces.count; ++r) {
+      if (initial_fit[r]) AddRegion(std::move(initial_faces[r]), std::move(initial_fit[r]));
+    }
+    BLENDSEG_CHECK_CANCEL();
+    MergeCompatibleNeighbours();
+    BLENDSEG_CHECK_CANCEL();
+
+    int round = 0;
+    for (; round < options_.max_rounds; ++round) {
+      context_.Report(Stage::kPatches, 0.4 + 0.5 * round / options_.max_rounds,
+                      absl::StrCat("refinement round ", round + 1));
+      StripUnfitFaces();
+      Grow();
+      ExchangeBoundaryFaces();
+      BLENDSEG_CHECK_CANCEL();
+      const int added = FitLeftovers(/*final_round=*/round + 1 == options_.max_rounds);
+      BLENDSEG_CHECK_CANCEL();
+      if (added == 0) break;
+      Grow();
+      MergeCompatibleNeighbours();
+    }
+    // No fitted region keeps a face its primitive does not fit; whatever
+    // is left after a last growth becomes its own (fitted or free-form)
+    // region.
+    StripUnfitFaces();
+    Grow();
+    FitLeftovers(/*final_round=*/true);
+    AbsorbSmallRegions();
+    BLENDSEG_CHECK_CANCEL();
+    return Finish(round + 1);
+  }
+
+ private:
+  // Per-thread scratch of Sample / VertexDistances: a slot per mesh vertex
+  // (-1 between calls) and the vertices touched.
+  struct Scratch {
+    std::vector<int32_t> vertex_slot;
+    std::vector<int32_t> touched;
+  };
+
+  struct Region {
+    std::vector<int32_t> faces;  // may hold stale entries; face_region_ rules
+    std::optional<PrimitiveFit> fit;
+    bool alive = true;
+    bool stale = false;  // faces holds entries that left the region
+  };
+
+  double RegionArea(const std::vector<int32_t>& faces) const {
+    double a = 0;
+    for (int32_t f : faces) a += area_[f];
+    return a;
+  }
+
+  // The distinct vertices of `faces`, with normals averaged over those faces
+  // only (so that a vertex on an edge gets the normal of this side).
+  FitSample Sample(const std::vector<int32_t>& faces) const { return Sample(faces, LocalScratch()); }
+  FitSample Sample(const std::vector<int32_t>& faces, Scratch& scratch) const {
+    std::vector<int32_t>& vertex_slot_ = scratch.vertex_slot;
+    std::vector<int32_t>& touched_ = scratch.touched;
+    FitSample sample;
+    touched_.clear();
+    for (int32_t f : faces) {
+      for (int32_t v : mesh_.faces[f]) {
+        if (vertex_slot_[v] < 0) {
+          vertex_slot_[v] = static_cast<int32_t>(sample.points.size());
+          touched_.push_back(v);
+          sample.points.push_back(mesh_.positions[v]);
+          sample.normals.push_back(Vec3::Zero());
+          sample.weights.push_back(0);
+        }
+        const int32_t slot = vertex_slot_[v];
+        sample.normals[slot] += area_[f] * normal_[f];
+        sample.weights[slot] += area_[f] / 3;
+      }
+    }
+    for (int32_t v : touched_) vertex_slot_[v] = -1;
+    for (Vec3& n : sample.normals) {
+      const double len = n.norm();
+      n = len > 0 ? Vec3(n / len) : Vec3::UnitZ();
+    }
+    return sample;
+  }
+
+  template <typename Types>
+  std::vector<PrimitiveFit> FitTypes(const std::vector<int32_t>& faces, const Types& types) const {
+    std::vector<PrimitiveFit> fits;
+    if (static_cast<int32_t>(faces.size()) < kMinFacesToFit) return fits;
+    const FitSample sample = Sample(faces);
+    for (PrimitiveType type : types) {
+      absl::StatusOr<PrimitiveFit> fit = FitPrimitive(sample, type);
+      if (fit.ok()) fits.push_back(*std::move(fit));
+    }
+    return fits;
+  }
+
+  std::vector<double> VertexDistances(const std::vector<int32_t>& faces,
+                                      const PrimitiveFit& fit) const {
+    std::vector<int32_t>& vertex_slot_ = LocalScratch().vertex_slot;
+    std::vector<int32_t>& touched_ = LocalScratch().touched;
+    std::vector<double> distances;
+    touched_.clear();
+    for (int32_t f : faces) {
+      for (int32_t v : mesh_.faces[f]) {
+        if (vertex_slot_[v] >= 0) continue;
+        vertex_slot_[v] = 0;
+        touched_.push_back(v);
+        distances.push_back(PrimitiveDistance(fit, mesh_.positions[v]));
+      }
+    }
+    for (int32_t v : touched_) vertex_slot_[v] = -1;
+    return distances;
+  }
+
+  // Residual of face f against a primitive, in tolerances: the largest
+  // vertex distance / tolerance; infinite when the face's normal disagrees
+  // with the surface's.
+  double Residual(int32_t f, const PrimitiveFit& fit) const {
+    const Vec3 surface_normal = PrimitiveNormal(fit, centroid_[f]);
+    const double cosine = std::abs(surface_normal.dot(normal_[f]));
+    if (cosine < std::cos(normal_tolerance_)) return kInfinity;
+    double worst = 0;
+    for (int32_t v : mesh_.faces[f]) {
+      worst = std::max(worst, PrimitiveDistance(fit, mesh_.positions[v]));
+    }
+    return worst / tolerance_;
+  }
+  bool Fits(int32_t f, const PrimitiveFit& fit) const { return Residual(f, fit) <= 1.0; }
+
+  double InlierAreaFraction(const std::vector<int32_t>& faces, const PrimitiveFit& fit) const {
+    double in = 0, total = 0;
+    for (int32_t f : faces) {
+      total += area_[f];
+      if (Fits(f, fit)) in += area_[f];
+    }
+    return total > 0 ? in / total : 0;
+  }
+
+  // The simplest fit that the faces accept; among fits of one level, the
+  // one with most inlier area (then least rms).
+  std::optional<PrimitiveFit> ChooseFit(const std::vector<int32_t>& faces,
+                                        const std::vector<PrimitiveFit>& fits) const {
+    std::optional<PrimitiveFit> best;
+    double best_fraction = 0;
+    for (int level = 0; level <= 3 && !best; ++level) {
+      for (const PrimitiveFit& fit : fits) {
+        if (Level(fit.type) != level) continue;
+        const double fraction = InlierAreaFraction(faces, fit);
+        if (fraction < options_.inlier_fraction) continue;
+        if (!best || fraction > best_fraction + 1e-12 ||
+            (std::abs(fraction - best_fraction) <= 1e-12 && fit.rms < best->rms)) {
+          best = fit;
+          best_fraction = fraction;
+        }
+      }
+    }
+    return best;
+  }
+
+  // Fits the types of levels min_level..max_level, a level at a time, and
+  // returns the first accepted fit: richer (and slower) types are only
+  // tried when the simpler ones fail.
+  std::optional<PrimitiveFit> FitAndChoose(const std::vector<int32_t>& faces, int min_level,
+                                           int max_level) const {
+    if (static_cast<int32_t>(faces.size()) < kMinFacesToFit) return std::nullopt;
+    const FitSample sample = Sample(faces);
+    for (int level = min_level; level <= max_level; ++level) {
+      std::vector<PrimitiveFit> fits;
+      for (PrimitiveType type : kAllTypes) {
+        if (Level(type) != level) continue;
+        absl::StatusOr<PrimitiveFit> fit = FitPrimitive(sample, type);
+        if (fit.ok()) fits.push_back(*std::move(fit));
+      }
+      if (std::optional<PrimitiveFit> chosen = ChooseFit(faces, fits)) return chosen;
+    }
+    return std::nullopt;
+  }
+
+  int32_t AddRegion(std::vector<int32_t> faces, std::optional<PrimitiveFit> fit) {
+    const int32_t id = static_cast<int32_t>(regions_.size());
+    for (int32_t f : faces) face_region_[f] = id;
+    regions_.push_back(Region{std::move(faces), std::move(fit), true, false});
+    return id;
+  }
+
+  // Current faces of region r. Faces only leave a region in
+  // StripUnfitFaces and ExchangeBoundaryFaces, which mark it stale; only
+  // then is the list compacted (stale and repeated entries dropped).
+  std::vector<int32_t>& FacesOf(int32_t r) {
+    Region& region = regions_[r];
+    if (!region.stale) return region.faces;
+    std::vector<int32_t>& faces = region.faces;
+    size_t kept = 0;
+    for (int32_t f : faces) {
+      if (face_region_[f] != r || face_seen_[f] == r) continue;
+      face_seen_[f] = r;
+      faces[kept++] = f;
+    }
+    faces.resize(kept);
+    for (int32_t f : faces) face_seen_[f] = -1;
+    region.stale = false;
+    return faces;
+  }
+
+  // Shared boundary length between adjacent regions (a < b), sorted by
+  // decreasing length, then ids (deterministic).
+  std::vector<std::tuple<double, int32_t, int32_t>> Adjacency() const {
+    absl::flat_hash_map<int64_t, double> length;
+    const int64_t n = static_cast<int64_t>(regions_.size());
+    for (const FaceGraph::Arc& arc : graph_.arcs) {
+      const int32_t a = face_region_[arc.f], b = face_region_[arc.g];
+      if (a == b || a < 0 || b < 0) continue;
+      length[std::min(a, b) * n + std::max(a, b)] +=
+          (mesh_.positions[arc.v1] - mesh_.positions[arc.v0]).norm();
+    }
+    std::vector<std::tuple<double, int32_t, int32_t>> out;
+    out.reserve(length.size());
+    for (const auto& [key, len] : length) {
+      out.emplace_back(len, static_cast<int32_t>(key / n), static_cast<int32_t>(key % n));
+    }
+    std::sort(out.begin(), out.end(), [](const auto& x, const auto& y) {
+      if (std::get<0>(x) != std::get<0>(y)) return std::get<0>(x) > std::get<0>(y);
+      return std::make_pair(std::get<1>(x), std::get<2>(x)) <
+             std::make_pair(std::get<1>(y), std::get<2>(y));
+    });
+    return out;
+  }
+
+  void Absorb(int32_t into, int32_t from) {
+    for (int32_t f : regions_[from].faces) {
+      if (face_region_[f] == from) {
+        face_region_[f] = into;
+        regions_[into].faces.push_back(f);
+      }
+    }
+    regions_[from].faces.clear();
+    regions_[from].alive = false;
+  }
+
+  // Merges adjacent fitted regions while one primitive fits both: first the
+  // cheap test (the smaller region's faces fit the larger one's primitive),
+  // then, for regions of moderate size, a fit of the union.
+  void MergeCompatibleNeighbours() {
+    constexpr size_t kMaxUnionFaces = 20000;
+    for (int pass = 0; pass < 8; ++pass) {
+      bool merged_any = false;
+      // Regions merged in this pass are followed through `merged_into`, so
+      // a chain of pieces of one surface merges in one pass.
+      UnionFind merged_into(static_cast<int32_t>(regions_.size()));
+      std::vector<size_t> faces_at_fit(regions_.size(), 0);
+      for (size_t r = 0; r < regions_.size(); ++r) faces_at_fit[r] = regions_[r].faces.size();
+      for (const auto& [length, first, second] : Adjacency()) {
+        const int32_t a = merged_into.Find(first), b = merged_into.Find(second);
+        if (a == b) continue;
+        Region& ra = regions_[a];
+        Region& rb = regions_[b];
+        if (!ra.fit || !rb.fit) continue;
+        std::vector<int32_t>& fa = FacesOf(a);
+        std::vector<int32_t>& fb = FacesOf(b);
+        const bool a_larger = fa.size() >= fb.size();
+        const int32_t large = a_larger ? a : b, small = a_larger ? b : a;
+        bool merge = false;
+        std::optional<PrimitiveFit> union_fit;
+        if (InlierAreaFraction(FacesOf(small), *regions_[large].fit) >= options_.inlier_fraction) {
+          merge = true;
+        } else if (fa.size() + fb.size() <= kMaxUnionFaces && SmoothJoin(a, b)) {
+          std::vector<int32_t> both = fa;
+          both.insert(both.end(), fb.begin(), fb.end());
+          std::sort(both.begin(), both.end());
+          // The union may need the richer of the two types, or (noisy
+          // fragments of one curved surface, each taken for a plane) one
+          // level more when both are small.
+          int max_level = std::max(Level(ra.fit->type), Level(rb.fit->type));
+          if (both.size() <= 2000) max_level = std::min(3, max_level + 1);
+          union_fit = FitAndChoose(both, 0, max_level);
+          // Each side must fit the union's primitive on its own, or a large
+          // region would swallow a small one of another shape.
+          merge = union_fit.has_value() &&
+                  InlierAreaFraction(fa, *union_fit) >= options_.inlier_fraction &&
+                  InlierAreaFraction(fb, *union_fit) >= options_.inlier_fraction;
+        }
+        if (!merge) continue;
+        const int32_t keep = std::min(a, b), gone = std::max(a, b);
+        const std::optional<PrimitiveFit> fit = union_fit ? union_fit : regions_[large].fit;
+        const size_t fitted_faces = union_fit ? fa.size() + fb.size() : faces_at_fit[large];
+        Absorb(keep, gone);
+        merged_into.Union(keep, gone);
+        regions_[keep].fit = fit;
+        faces_at_fit[keep] = fitted_faces;
+        // Refit once a region has doubled since its primitive was fitted.
+        if (regions_[keep].faces.size() > 2 * fitted_faces) {
+          const PrimitiveType one[] = {fit->type};
+          std::vector<PrimitiveFit> refit = FitTypes(FacesOf(keep), one);
+          if (!refit.empty() && InlierAreaFraction(regions_[keep].faces, refit[0]) >=
+                                    InlierAreaFraction(regions_[keep].faces, *fit)) {
+            regions_[keep].fit = refit[0];
+          }
+          faces_at_fit[keep] = regions_[keep].faces.size();
+        }
+        merged_any = true;
+      }
+      if (!merged_any) break;
+    }
+  }
+
+  // Whether `faces` (ascending) has no sharp arc inside and at least 90 % of
+  // its area in one stage-1 class.
+  bool IsSmoothAndOneClass(const std::vector<int32_t>& faces) const {
+    double class_area[4] = {0, 0, 0, 0}, total = 0;
+    for (int32_t f : faces) {
+      class_area[static_cast<int>(face_class_[f])] += area_[f];
+      total += area_[f];
+      for (int k = 0; k < 3; ++k) {
+        const int32_t arc = graph_.face_arcs[f][k];
+        if (arc < 0) continue;
+        const int32_t g = graph_.Neighbour(f, k);
+        if (g < f || !std::binary_search(faces.begin(), faces.end(), g)) continue;
+        if (std::abs(SignedDihedralAngle(mesh_, graph_, arc)) >= options_.sharp_angle) return false;
+      }
+    }
+    const double top = std::max({class_area[1], class_area[2], class_area[3]});
+    return total > 0 && top >= 0.9 * total;
+  }
+
+  // Whether regions a and b meet without a sharp edge (mean dihedral angle
+  // along their shared boundary below sharp_angle): only then can one
+  // primitive hold both, so only then is a union fit worth its cost.
+  bool SmoothJoin(int32_t a, int32_t b) const {
+    double angle = 0, length = 0;
+    for (int32_t f : regions_[a].faces) {
+      if (face_region_[f] != a) continue;
+      for (int k = 0; k < 3; ++k) {
+        const int32_t arc = graph_.face_arcs[f][k];
+        if (arc < 0 || face_region_[graph_.Neighbour(f, k)] != b) continue;
+        const FaceGraph::Arc& e = graph_.arcs[arc];
+        const double l = (mesh_.positions[e.v1] - mesh_.positions[e.v0]).norm();
+        angle += l * std::abs(SignedDihedralAngle(mesh_, graph_, arc));
+        length += l;
+      }
+    }
+    return length > 0 && angle / length < options_.sharp_angle;
+  }
+
+  // Faces a fitted region's primitive does not fit become unassigned.
+  void StripUnfitFaces() {
+    for (int32_t f = 0; f < num_faces_; ++f) {
+      const int32_t r = face_region_[f];
+      if (r < 0) continue;
+      if (!regions_[r].fit) {
+        face_region_[f] = kUnassigned;  // unfitted regions are re-split later
+      } else if (!Fits(f, *regions_[r].fit)) {
+        face_region_[f] = kUnassigned;
+        regions_[r].stale = true;
+      }
+    }
+    for (Region& region : regions_) {
+      if (!region.fit) {
+        region.alive = false;
+        region.faces.clear();
+      }
+    }
+  }
+
+  // Best-fit-first growth of the fitted regions into unassigned faces.
+  void Grow() {
+    using Entry = std::tuple<double, int32_t, int32_t>;  // residual, face, region
+    std::priority_queue<Entry, std::vector<Entry>, std::greater<Entry>> queue;
+    auto offer = [&](int32_t f) {
+      for (int k = 0; k < 3; ++k) {
+        const int32_t g = graph_.Neighbour(f, k);
+        if (g < 0 || face_region_[g] != kUnassigned) continue;
+        const int32_t r = face_region_[f];
+        const double residual = Residual(g, *regions_[r].fit);
+        if (residual <= 1.0) queue.emplace(residual, g, r);
+      }
+    };
+    for (int32_t f = 0; f < num_faces_; ++f) {
+      const int32_t r = face_region_[f];
+      if (r >= 0 && regions_[r].fit) offer(f);
+    }
+    while (!queue.empty()) {
+      const auto [residual, f, r] = queue.top();
+      queue.pop();
+      if (face_region_[f] != kUnassigned) continue;
+      face_region_[f] = r;
+      regions_[r].faces.push_back(f);
+      offer(f);
+    }
+  }
+
+  // A face on the boundary of two fitted regions moves to the one it fits
+  // clearly better. Two passes; a face moves at most once per pass.
+  void ExchangeBoundaryFaces() {
+    for (int pass = 0; pass < 2; ++pass) {
+      std::vector<std::pair<int32_t, int32_t>> moves;
+      for (int32_t f = 0; f < num_faces_; ++f) {
+        const int32_t r = face_region_[f];
+        if (r < 0 || !regions_[r].fit) continue;
+        double own = -1;
+        int32_t best = r;
+        double best_residual = kInfinity;
+        for (int k = 0; k < 3; ++k) {
+          const int32_t g = graph_.Neighbour(f, k);
+          if (g < 0) continue;
+          const int32_t s = face_region_[g];
+          if (s < 0 || s == r || !regions_[s].fit) continue;
+          if (own < 0) own = Residual(f, *regions_[r].fit);
+          const double other = Residual(f, *regions_[s].fit);
+          if (other < best_residual) {
+            best_residual = other;
+            best = s;
+          }
+        }
+        if (best != r && best_residual <= 1.0 && best_residual < 0.5 * own) {
+          moves.emplace_back(f, best);
+        }
+      }
+      if (moves.empty()) break;
+      for (const auto& [f, s] : moves) {
+        regions_[face_region_[f]].stale = true;
+        face_region_[f] = s;
+        regions_[s].faces.push_back(f);
+      }
+    }
+  }
+
+  // Splits an unfitted piece at sharp edges, then at stage-1 class changes,
+  // and fits the parts; returns the pieces, each with its fit or none.
+  void SplitAndFit(std::vector<int32_t> faces, int depth,
+                   std::vector<std::pair<std::vector<int32_t>, std::optional<PrimitiveFit>>>* out) {
+    std::optional<PrimitiveFit> fit = FitAndChoose(faces, 0, 3);
+    if (fit || depth >= 2 || faces.size() < 2) {
+      out->emplace_back(std::move(faces), std::move(fit));
+      return;
+    }
+    // Label the piece's faces, then split along the chosen criterion.
+    std::vector<int32_t> parts = SplitPiece(faces, depth);
+    int32_t num_parts = 0;
+    for (int32_t p : parts) num_parts = std::max(num_parts, p + 1);
+    if (num_parts <= 1) {
+      SplitAndFit(std::move(faces), depth + 1, out);
+      return;
+    }
+    std::vector<std::vector<int32_t>> split(num_parts);
+    for (size_t i = 0; i < faces.size(); ++i) split[parts[i]].push_back(faces[i]);
+    for (std::vector<int32_t>& part : split) SplitAndFit(std::move(part), depth + 1, out);
+  }
+
+  // Connected parts of `faces` (ascending) separated by sharp arcs
+  // (depth 0) or by stage-1 class changes (depth 1). Returns a part index
+  // per face, parts numbered by lowest face.
+  std::vector<int32_t> SplitPiece(const std::vector<int32_t>& faces, int depth) {
+    absl::flat_hash_map<int32_t, int32_t> index;
+    for (size_t i = 0; i < faces.size(); ++i) index[faces[i]] = static_cast<int32_t>(i);
+    UnionFind sets(static_cast<int32_t>(faces.size()));
+    for (size_t i = 0; i < faces.size(); ++i) {
+      const int32_t f = faces[i];
+      for (int k = 0; k < 3; ++k) {
+        const int32_t a = graph_.face_arcs[f][k];
+        if (a < 0) continue;
+        const int32_t g = graph_.Neighbour(f, k);
+        auto it = index.find(g);
+        if (it == index.end()) continue;
+        const bool joined =
+            depth == 0 ? std::abs(SignedDihedralAngle(mesh_, graph_, a)) < options_.sharp_angle
+                       : face_class_[f] == face_class_[g];
+        if (joined) sets.Union(static_cast<int32_t>(i), it->second);
+      }
+    }
+    std::vector<int32_t> part(faces.size());
+    absl::flat_hash_map<int32_t, int32_t> part_of_root;
+    for (size_t i = 0; i < faces.size(); ++i) {
+      const int32_t root = sets.Find(static_cast<int32_t>(i));
+      auto [it, inserted] = part_of_root.emplace(root, static_cast<int32_t>(part_of_root.size()));
+      part[i] = it->second;
+    }
+    return part;
+  }
+
+  // Connected components of unassigned faces become new regions: fitted
+  // ones (returned count) grow in the next round; on the final round the
+  // unfitted ones stay as free-form regions, before that they wait.
+  int FitLeftovers(bool final_round) {
+    std::vector<int32_t> labels(num_faces_);
+    for (int32_t f = 0; f < num_faces_; ++f) labels[f] = face_region_[f] == kUnassigned ? 0 : 1;
+    const Components parts = LabelComponents(graph_, labels);
+    std::vector<std::vector<int32_t>> leftovers(parts.count);
+    for (int32_t f = 0; f < num_faces_; ++f) {
+      if (face_region_[f] == kUnassigned) leftovers[parts.face_component[f]].push_back(f);
+    }
+    int added = 0;
+    for (std::vector<int32_t>& faces : leftovers) {
+      if (faces.empty()) continue;
+      std::vector<std::pair<std::vector<int32_t>, std::optional<PrimitiveFit>>> pieces;
+      SplitAndFit(std::move(faces), 0, &pieces);
+      for (auto& [piece, fit] : pieces) {
+        if (fit) {
+          AddRegion(std::move(piece), std::move(fit));
+          ++added;
+        } else if (final_round) {
+          AddRegion(std::move(piece), std::nullopt);
+        }
+      }
+    }
+    return added;
+  }
+
+  // Regions of fewer than min_region_faces faces join the neighbour they
+  // share most boundary with.
+  void AbsorbSmallRegions() {
+    for (int pass = 0; pass < 3; ++pass) {
+      bool changed = false;
+      std::vector<int32_t> best(regions_.size(), -1);
+      std::vector<double> best_length(regions_.size(), 0);
+      for (const auto& [length, a, b] : Adjacency()) {
+        for (const auto& [x, y] : {std::make_pair(a, b), std::make_pair(b, a)}) {
+          if (length > best_length[x]) {
+            best_length[x] = length;
+            best[x] = y;
+          }
+        }
+      }
+      for (size_t r = 0; r < regions_.size(); ++r) {
+        if (!regions_[r].alive) continue;
+        const int32_t n = static_cast<int32_t>(FacesOf(static_cast<int32_t>(r)).size());
+        if (n == 0) {
+          regions_[r].alive = false;
+          continue;
+        }
+        // Small fitted pieces are real (a planar face of a coarse CAD
+        // tessellation may be two triangles); small unfitted ones are not.
+        if (regions_[r].fit || n >= options_.min_region_faces || best[r] < 0 ||
+            !regions_[best[r]].alive) {
+          continue;
+        }
+        Absorb(best[r], static_cast<int32_t>(r));
+        changed = true;
+      }
+      if (!changed) break;
+    }
+  }
+
+  absl::StatusOr<FitRegions> Finish(int rounds) {
+    FitRegions out;
+    out.noise = noise_;
+    out.tolerance = tolerance_;
+    out.rounds = rounds;
+    // Every face must have a region by now; guard anyway.
+    for (int32_t f = 0; f < num_faces_; ++f) {
+      if (face_region_[f] == kUnassigned) {
+        return absl::InternalError(absl::StrCat("refinement left face ", f, " unassigned"));
+      }
+    }
+    // Renumber by lowest face (pose- and order-independent), split regions
+    // that fell apart into their connected pieces, and refit each.
+    const Components pieces = LabelComponents(graph_, face_region_);
+    out.face_region = pieces.face_component;
+    out.regions.resize(pieces.count);
+    std::vector<int32_t> source(pieces.count, -1);
+    for (int32_t f = 0; f < num_faces_; ++f) {
+      const int32_t p = pieces.face_component[f];
+      out.regions[p].faces.push_back(f);
+      source[p] = face_region_[f];
+    }
+    for (int32_t p = 0; p < pieces.count; ++p) {
+      if (p % 64 == 0) {
+        if (absl::Status s = context_.Check(Stage::kPatches); !s.ok()) return s;
+      }
+      FittedRegion& region = out.regions[p];
+      region.area = RegionArea(region.faces);
+      double class_area[4] = {0, 0, 0, 0};
+      for (int32_t f : region.faces) class_area[static_cast<int>(face_class_[f])] += area_[f];
+      int best = 1;
+      for (int c = 2; c <= 3; ++c) {
+        if (class_area[c] > class_area[best]) best = c;
+      }
+      region.majority = static_cast<InitialClass>(best);
+      const std::optional<PrimitiveFit>& fit = regions_[source[p]].fit;
+      if (!fit) continue;
+      const PrimitiveType one[] = {fit->type};
+      std::vector<PrimitiveFit> refit = FitTypes(region.faces, one);
+      region.fit = !refit.empty() && InlierAreaFraction(region.faces, refit[0]) >=
+                                         InlierAreaFraction(region.faces, *fit)
+                       ? refit[0]
+                       : *fit;
+      // rms / max over this region's vertices.
+      const std::vector<double> d = VertexDistances(region.faces, *region.fit);
+      double sum2 = 0, worst = 0;
+      for (double x : d) {
+        sum2 += x * x;
+        worst = std::max(worst, x);
+      }
+      region.fit->rms = d.empty() ? 0 : std::sqrt(sum2 / d.size());
+      region.fit->max = worst;
+    }
+    return out;
+  }
+
+#undef BLENDSEG_CHECK_CANCEL
+
+  const Mesh& mesh_;
+  const FaceGraph& graph_;
+  const std::vector<InitialClass>& face_class_;
+  const FitRegionOptions& options_;
+  const RunContext& context_;
+  const int32_t num_faces_;
+  std::vector<Vec3> normal_, centroid_;
+  std::vector<double> area_;
+  // Scratch per thread (the initial fits run in parallel).
+  Scratch& LocalScratch() const {
+    Scratch& scratch = scratch_.local();
+    if (scratch.vertex_slot.empty()) scratch.vertex_slot.assign(mesh_.positions.size(), -1);
+    return scratch;
+  }
+  mutable tbb::enumerable_thread_specific<Scratch> scratch_;
+  std::vector<int32_t> face_seen_;  // FacesOf scratch, -1 between calls
+  double diameter_ = 1, mean_edge_ = 1;
+  double noise_ = 0, tolerance_ = 0, normal_tolerance_ = 0;
+  std::vector<int32_t> face_region_;
+  std::vector<Region> regions_;
+};
+
+}  // namespace
+
+absl::Status ValidateFitRegionOptions(const FitRegionOptions& o) {
+  auto bad = [](const char* name, double v, const char* rule) {
+    return absl::InvalidArgumentError(absl::StrCat("refinement.", name, " must be ", rule,
+                                                   ", got ", v));
+  };
+  if (!(o.noise_factor > 0) || !std::isfinite(o.noise_factor)) {
+    return bad("noise_factor", o.noise_factor, "> 0");
+  }
+  if (!(o.tolerance_floor > 0) || !std::isfinite(o.tolerance_floor)) {
+    return bad("tolerance_floor", o.tolerance_floor, "> 0");
+  }
+  if (!(o.normal_tolerance > 0) || !(o.normal_tolerance < 1.5708)) {
+    return bad("normal_tolerance", o.normal_tolerance, "in (0, pi/2)");
+  }
+  if (!(o.inlier_fraction > 0) || !(o.inlier_fraction <= 1)) {
+    return bad("inlier_fraction", o.inlier_fraction, "in (0, 1]");
+  }
+  if (o.min_region_faces < 1) return bad("min_region_faces", o.min_region_faces, ">= 1");
+  if (!(o.sharp_angle > 0) || !(o.sharp_angle < 3.1416)) {
+    return bad("sharp_angle", o.sharp_angle, "in (0, pi)");
+  }
+  if (o.max_rounds < 1 || o.max_rounds > 20) return bad("max_rounds", o.max_rounds, "in 1..20");
+  return absl::OkStatus();
+}
+
+absl::StatusOr<FitRegions> RefineRegionsByFitting(const Mesh& mesh, const FaceGraph& graph,
+                                                  const std::vector<int32_t>& initial_face_region,
+                                                  const std::vector<InitialClass>& face_class,
+                                                  const FitRegionOptions& options,
+                                                  const RunContext& context) {
+  if (absl::Status status = ValidateFitRegionOptions(options); !status.ok()) return status;
+  if (initial_face_region.size() != mesh.faces.size() || face_class.size() != mesh.faces.size()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "refinement needs one region id and one stage-1 class per face (", mesh.faces.size(),
+        "), got ", initial_face_region.size(), " and ", face_class.size()));
+  }
+  Refiner refiner(mesh, graph, face_class, options, context);
+  return refiner.Run(initial_face_region);
+}
+
+}  // namespace blendseg
