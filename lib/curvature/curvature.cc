@@ -66,6 +66,14 @@ absl::StatusOr<FaceCurvature> ComputeFaceCurvature(const Mesh& mesh, const FaceG
                                SignedDihedralAngle(mesh, graph, static_cast<int32_t>(a)));
   }
 
+  std::vector<Sym3> face_half_tensor(num_faces, Sym3::Zero());
+  for (int32_t f = 0; f < num_faces; ++f) {
+    for (int k = 0; k < 3; ++k) {
+      const int32_t a = graph.face_arcs[f][k];
+      if (a >= 0) face_half_tensor[f] += 0.5 * arc_tensor[a];
+    }
+  }
+
   const double radius = options.neighbourhood_radius * ComputeEdgeLengthStats(mesh).median;
   const double radius2 = radius * radius;
 
@@ -84,23 +92,15 @@ absl::StatusOr<FaceCurvature> ComputeFaceCurvature(const Mesh& mesh, const FaceG
       }
     }
     // Arcs inside the ball count fully, arcs on its rim half (the rim edge
-    // is shared with the area outside).
+    // is shared with the area outside): the sum of every ball face's half
+    // of its arcs.
     Sym3 tensor = Sym3::Zero();
     double ball_area = 0;
     Eigen::Vector3d ball_normal = Eigen::Vector3d::Zero();
     for (int32_t g : ball) {
       ball_area += area[g];
       ball_normal += area[g] * normal[g];
-      for (int k = 0; k < 3; ++k) {
-        const int32_t a = graph.face_arcs[g][k];
-        if (a < 0) continue;
-        const int32_t h = graph.Neighbour(g, k);
-        if (stamp[h] == f) {
-          if (g < h) tensor += arc_tensor[a];
-        } else {
-          tensor += 0.5 * arc_tensor[a];
-        }
-      }
+      tensor += face_half_tensor[g];
     }
     if (ball_area <= 0 || ball_normal.squaredNorm() == 0) return;
     const Eigen::Vector3d n = ball_normal.normalized();
@@ -165,7 +165,6 @@ absl::StatusOr<FaceCurvature> ComputeFaceCurvature(const Mesh& mesh, const FaceG
       !status.ok()) {
     return status;
   }
-  context.Report(Stage::kCurvature, 1.0);
   return out;
 }
 

@@ -4,8 +4,6 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
-#include <cstdio>
-#include <cstdlib>
 #include <limits>
 #include <optional>
 #include <random>
@@ -24,7 +22,6 @@ namespace {
 
 using Vec2 = Eigen::Vector2d;
 using Vec3 = Eigen::Vector3d;
-using Mat2 = Eigen::Matrix2d;
 using Mat3 = Eigen::Matrix3d;
 
 constexpr double kHalfPi = 1.57079632679489661923;
@@ -55,8 +52,10 @@ double Distance(const TorusParams& s, const Vec3& p) {
   const Vec3 x = p - s.center;
   const double h = x.dot(s.axis_dir);
   const double rho = (x - h * s.axis_dir).norm();
-  const double near = std::sqrt((rho - s.major_radius) * (rho - s.major_radius) + h * h) - s.minor_radius;
-  const double far = std::sqrt((rho + s.major_radius) * (rho + s.major_radius) + h * h) - s.minor_radius;
+  const double near =
+      std::sqrt((rho - s.major_radius) * (rho - s.major_radius) + h * h) - s.minor_radius;
+  const double far =
+      std::sqrt((rho + s.major_radius) * (rho + s.major_radius) + h * h) - s.minor_radius;
   return std::min(std::abs(near), std::abs(far));
 }
 
@@ -115,8 +114,8 @@ Vec3 CanonicalAxis(const Vec3& a) {
 // The sample in the local frame.
 
 struct LocalSample {
-  std::vector<Vec3> q;  // (p - centroid) / scale
-  std::vector<Vec3> n;  // unit, empty when the sample has none
+  std::vector<Vec3> q;    // (p - centroid) / scale
+  std::vector<Vec3> n;    // unit, empty when the sample has none
   std::vector<double> w;  // > 0, mean 1
   size_t size() const { return q.size(); }
   bool has_normals() const { return !n.empty(); }
@@ -125,15 +124,46 @@ struct LocalSample {
 struct Prepared {
   Vec3 centroid = Vec3::Zero();
   double scale = 1;
+  double extent = 0;  // max |q| over the full sample (local units)
   LocalSample full;
-  LocalSample sub;  // used only when subsampled
+  LocalSample sub;                  // used only when subsampled
   std::vector<uint32_t> sub_index;  // full-sample index of each sub point
   bool subsampled = false;
   const LocalSample& fit_set() const { return subsampled ? sub : full; }
 };
 
-absl::Status ValidateAndPrepare(const FitSample& sample, const FitOptions& options,
-                                Prepared* out) {
+absl::Status ValidateOptions(const FitOptions& o) {
+  auto positive = [](double x) { return std::isfinite(x) && x > 0; };
+  if (!positive(o.huber_k) || !positive(o.tukey_c)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "FitOptions: huber_k ", o.huber_k, " and tukey_c ", o.tukey_c, " must be finite and > 0"));
+  }
+  if (!positive(o.tolerance)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("FitOptions: tolerance ", o.tolerance, " must be finite and > 0"));
+  }
+  if (o.max_iterations < 1 || o.max_robust_rounds < 1) {
+    return absl::InvalidArgumentError(absl::StrCat("FitOptions: max_iterations ", o.max_iterations,
+                                                   " and max_robust_rounds ", o.max_robust_rounds,
+                                                   " must be >= 1"));
+  }
+  if (o.max_subsample < 0 || (o.max_subsample > 0 && o.max_subsample < 64)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("FitOptions: max_subsample ", o.max_subsample, " must be 0 (none) or >= 64"));
+  }
+  if (!(std::isfinite(o.max_size_ratio) && o.max_size_ratio > 1)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("FitOptions: max_size_ratio ", o.max_size_ratio, " must be > 1"));
+  }
+  if (!(o.min_torus_major_ratio >= 0 && o.min_torus_major_ratio < 1)) {
+    return absl::InvalidArgumentError(absl::StrCat("FitOptions: min_torus_major_ratio ",
+                                                   o.min_torus_major_ratio, " must be in [0, 1)"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status ValidateAndPrepare(const FitSample& sample, const FitOptions& options, Prepared* out) {
+  if (absl::Status st = ValidateOptions(options); !st.ok()) return st;
   const size_t n = sample.points.size();
   if (!sample.normals.empty() && sample.normals.size() != n) {
     return absl::InvalidArgumentError(absl::StrCat("the sample has ", sample.normals.size(),
@@ -179,8 +209,8 @@ absl::Status ValidateAndPrepare(const FitSample& sample, const FitOptions& optio
   const size_t m = full.q.size();
   if (m < 3) {
     return absl::InvalidArgumentError(absl::StrCat(
-        "the sample has ", m, " points of positive weight; a plane needs 3, a sphere 4, ",
-        "a cylinder 5, a cone 6, a torus 7"));
+        "the sample has ", m, " points of positive weight; a plane needs at least 3 (a ",
+        "sphere 4, a cylinder 5, a cone 6, a torus 7)"));
   }
   // Weighted centroid and RMS radius; shifted by the first point first so
   // that far-from-origin samples keep their precision.
@@ -196,8 +226,8 @@ absl::Status ValidateAndPrepare(const FitSample& sample, const FitOptions& optio
   double var = 0;
   for (size_t i = 0; i < m; ++i) var += full.w[i] * (full.q[i] - centroid).squaredNorm();
   const double scale = std::sqrt(var / wsum);
-  if (!(scale > 0) || !std::isfinite(scale) ||
-      scale <= 1e-14 * std::max(1.0, centroid.cwiseAbs().maxCoeff())) {
+  // (Relative to the position: what rounding leaves of coincident points.)
+  if (!(scale > 0) || !std::isfinite(scale) || scale <= 1e-14 * centroid.cwiseAbs().maxCoeff()) {
     return absl::InvalidArgumentError("all points of the sample coincide");
   }
   const double mean_w = wsum / static_cast<double>(m);
@@ -205,6 +235,7 @@ absl::Status ValidateAndPrepare(const FitSample& sample, const FitOptions& optio
   for (size_t i = 0; i < m; ++i) {
     full.q[i] = (full.q[i] - centroid) / scale;
     full.w[i] /= mean_w;
+    out->extent = std::max(out->extent, full.q[i].norm());
     cov.noalias() += full.w[i] * full.q[i] * full.q[i].transpose();
   }
   cov /= static_cast<double>(m);  // trace 1
@@ -220,7 +251,7 @@ absl::Status ValidateAndPrepare(const FitSample& sample, const FitOptions& optio
   // Deterministic stratified subsample: one point per stratum of indices, at
   // a pseudo-random offset (a fixed stride could alias with grid rows).
   const size_t cap = options.max_subsample > 0 ? static_cast<size_t>(options.max_subsample) : 0;
-  out->subsampled = cap > 0 && m > cap && cap >= 64;
+  out->subsampled = cap > 0 && m > cap;
   if (out->subsampled) {
     std::mt19937_64 rng(0x5eedb1e5dULL);
     LocalSample& sub = out->sub;
@@ -417,8 +448,8 @@ std::optional<Eigen::Matrix<double, D, 1>> NormalLinesPoint(
   Eigen::SelfAdjointEigenSolver<MatD> es(a);
   const auto& ev = es.eigenvalues();
   if (!(ev(0) > 1e-9 * ev(D - 1))) return std::nullopt;
-  const VecD c = es.eigenvectors() *
-                 (es.eigenvalues().cwiseInverse().asDiagonal() * (es.eigenvectors().transpose() * b));
+  const VecD c = es.eigenvectors() * (es.eigenvalues().cwiseInverse().asDiagonal() *
+                                      (es.eigenvectors().transpose() * b));
   if (!c.allFinite()) return std::nullopt;
   return c;
 }
@@ -532,8 +563,8 @@ struct CylinderModel {
     return t;
   }
   static bool Valid(const State& s, double limit) {
-    return s.p0.allFinite() && s.a.allFinite() && std::isfinite(s.r) && s.r > 0 &&
-           s.r < limit && s.p0.norm() < 2 * limit;
+    return s.p0.allFinite() && s.a.allFinite() && std::isfinite(s.r) && s.r > 0 && s.r < limit &&
+           s.p0.norm() < 2 * limit;
   }
   static double Size(const State& s) { return s.r; }
   static double Change(const State& a, const State& b) {
@@ -667,9 +698,8 @@ struct TorusModel {
     return t;
   }
   static bool Valid(const State& s, double limit) {
-    return s.c.allFinite() && s.a.allFinite() && std::isfinite(s.big_r) &&
-           std::isfinite(s.r) && s.big_r >= 0 && s.r > 0 && s.big_r < limit && s.r < limit &&
-           s.c.norm() < 2 * limit;
+    return s.c.allFinite() && s.a.allFinite() && std::isfinite(s.big_r) && std::isfinite(s.r) &&
+           s.big_r >= 0 && s.r > 0 && s.big_r < limit && s.r < limit && s.c.norm() < 2 * limit;
   }
   static double Size(const State& s) { return std::max(s.big_r, s.r); }
   static double Change(const State& a, const State& b) {
@@ -702,8 +732,7 @@ struct Normal {
   // Rows sqrt(w) J are gathered in column-major blocks and accumulated as
   // column dot products of the lower triangle (contiguous, vectorised; a
   // general matrix product would spend its time packing 7-column blocks).
-  void Compute(const typename M::State& s, const LocalSample& data,
-               const std::vector<double>& w) {
+  void Compute(const typename M::State& s, const LocalSample& data, const std::vector<double>& w) {
     constexpr int kBlock = 128;
     lin = M::Linearize(s);
     jtj.setZero();
@@ -741,9 +770,8 @@ struct Normal {
 // size) taken (or refused) at small damping, a negligible relative decrease,
 // or a numerically exact fit.
 template <class M>
-Outcome<M> Levenberg(const LocalSample& data, const std::vector<double>& w,
-                     typename M::State state, int max_iterations, double tolerance,
-                     double limit) {
+Outcome<M> Levenberg(const LocalSample& data, const std::vector<double>& w, typename M::State state,
+                     int max_iterations, double tolerance, double limit) {
   constexpr int P = M::kParams;
   using VecP = Eigen::Matrix<double, P, 1>;
   using MatP = Eigen::Matrix<double, P, P>;
@@ -818,16 +846,13 @@ Outcome<M> Levenberg(const LocalSample& data, const std::vector<double>& w,
 // biweight), so a round counts as converged when its step is statistically
 // negligible: below 0.05 standard errors of the fit in the covariance metric,
 // (s' J'WJ s) / sigma^2 <= 0.05^2, or below the absolute tolerance.
-bool Negligible(double step_quad, double sigma) {
-  return step_quad <= 0.0025 * sigma * sigma;
-}
+bool Negligible(double step_quad, double sigma) { return step_quad <= 0.0025 * sigma * sigma; }
 
 // RobustRefine: rounds of (residuals -> robust sigma -> weights -> LM) with
 // the given loss (kTukey starts with `huber_rounds` Huber rounds).
 template <class M>
-Outcome<M> RobustRefine(const LocalSample& data, typename M::State state,
-                        const FitOptions& options, RobustLoss loss, int max_rounds,
-                        int huber_rounds, int max_iterations) {
+Outcome<M> RobustRefine(const LocalSample& data, typename M::State state, const FitOptions& options,
+                        RobustLoss loss, int max_rounds, int huber_rounds, int max_iterations) {
   const double limit = options.max_size_ratio;
   Outcome<M> out{state};
   const size_t n = data.size();
@@ -851,7 +876,6 @@ Outcome<M> RobustRefine(const LocalSample& data, typename M::State state,
     state = lm.state;
     const double change = M::Change(before, state);
     out.converged = lm.converged;
-    if (std::getenv("FITDBG")) fprintf(stderr, "  [%d params n=%zu] round %d lm it %d conv %d change %.3g size %.3g sigma %.3g quad %.3g\n", M::kParams, n, round, lm.iterations, lm.converged, change, M::Size(state), sigma, lm.first_step_quad);
     if (loss == RobustLoss::kLeastSquares) break;
     const bool round_converged =
         lm.converged && (change <= options.tolerance * (1 + M::Size(state)) ||
@@ -896,7 +920,7 @@ Outcome<M> Polish(const Prepared& ps, typename M::State state, const FitOptions&
     eq.Compute(state, data, w);
     // Damped only as far as needed for descent under these weights.
     double lambda = 1e-9;
-    bool stepped = false;
+    bool stepped = false, any_valid = false;
     const double max_diag = eq.jtj.diagonal().maxCoeff();
     const VecP diag = eq.jtj.diagonal().cwiseMax(1e-12 * max_diag + 1e-300);
     for (int attempt = 0; attempt < 8 && !stepped; ++attempt, lambda *= 100) {
@@ -908,6 +932,7 @@ Outcome<M> Polish(const Prepared& ps, typename M::State state, const FitOptions&
       if (ldlt.info() != Eigen::Success || !step.allFinite()) continue;
       const typename M::State trial = M::Step(state, eq.lin, step);
       if (!M::Valid(trial, options.max_size_ratio)) continue;
+      any_valid = true;
       const bool small = step.norm() <= options.tolerance * (1 + M::Size(state)) ||
                          Negligible(step.dot(eq.jtj * step), sigma);
       if (small) {  // below what the reweighting resolves: done
@@ -927,10 +952,9 @@ Outcome<M> Polish(const Prepared& ps, typename M::State state, const FitOptions&
         stepped = true;
       }
     }
-    if (std::getenv("FITDBG")) fprintf(stderr, "  polish [%d] round %d stepped %d conv %d sigma %.3g it %d\n", M::kParams, round, stepped, out.converged, sigma, out.iterations);
     if (out.converged) break;
     if (!stepped) {  // no step descends: stationary for these weights
-      out.converged = true;
+      out.converged = any_valid;
       break;
     }
   }
@@ -946,9 +970,11 @@ Outcome<M> Polish(const Prepared& ps, typename M::State state, const FitOptions&
 // degenerate best candidate is the answer: the data are explained better by
 // the limit than by any proper primitive found.
 template <class M, class Params, class Finish>
-absl::StatusOr<std::pair<Params, Outcome<M>>> FitModel(
-    const Prepared& ps, std::vector<typename M::State> candidates, const FitOptions& options,
-    const std::string& no_init_message, Finish finish) {
+absl::StatusOr<std::pair<Params, Outcome<M>>> FitModel(const Prepared& ps,
+                                                       std::vector<typename M::State> candidates,
+                                                       const FitOptions& options,
+                                                       const std::string& no_init_message,
+                                                       Finish finish) {
   const LocalSample& fit_set = ps.fit_set();
   const RobustLoss screen_loss =
       options.loss == RobustLoss::kTukey ? RobustLoss::kHuber : options.loss;
@@ -969,9 +995,9 @@ absl::StatusOr<std::pair<Params, Outcome<M>>> FitModel(
   if (!best) return absl::FailedPreconditionError(no_init_message);
   Outcome<M> fit = *best;
   if (options.loss != RobustLoss::kLeastSquares || !fit.converged) {
-    const Outcome<M> main = RobustRefine<M>(fit_set, fit.state, options, options.loss,
-                                            options.max_robust_rounds,
-                                            /*huber_rounds=*/1, options.max_iterations);
+    const Outcome<M> main =
+        RobustRefine<M>(fit_set, fit.state, options, options.loss, options.max_robust_rounds,
+                        /*huber_rounds=*/1, options.max_iterations);
     fit.iterations += main.iterations;
     fit.state = main.state;
     fit.converged = main.converged;
@@ -994,8 +1020,8 @@ absl::StatusOr<std::pair<Params, Outcome<M>>> FitModel(
 
 absl::Status NeedNormals(const LocalSample& s, PrimitiveType type) {
   if (s.has_normals()) return absl::OkStatus();
-  return absl::InvalidArgumentError(absl::StrCat(std::string(PrimitiveTypeName(type)),
-                                                 " fitting needs the sample's normals"));
+  return absl::InvalidArgumentError(
+      absl::StrCat(std::string(PrimitiveTypeName(type)), " fitting needs the sample's normals"));
 }
 
 struct LocalFit {
@@ -1066,8 +1092,8 @@ absl::StatusOr<LocalFit> FitSphereLocal(const Prepared& ps, const FitOptions& op
     return p;
   };
   auto fit = FitModel<SphereModel, SphereParams>(
-      ps, std::move(candidates), options,
-      "sphere fit: no initial sphere (the sample is planar)", finish);
+      ps, std::move(candidates), options, "sphere fit: no initial sphere (the sample is planar)",
+      finish);
   if (!fit.ok()) return fit.status();
   return LocalFit{fit->first, fit->second.iterations, fit->second.converged};
 }
@@ -1114,8 +1140,8 @@ absl::StatusOr<LocalFit> FitCylinderLocal(const Prepared& ps, const FitOptions& 
     std::vector<Vec2> x(s.size());
     for (size_t i = 0; i < s.size(); ++i) x[i] = Vec2(s.q[i].dot(f.u), s.q[i].dot(f.v));
     if (auto circle = PrattFit<2>(x, s.w)) {
-      candidates.push_back({circle->center(0) * f.u + circle->center(1) * f.v, f.a,
-                            circle->radius});
+      candidates.push_back(
+          {circle->center(0) * f.u + circle->center(1) * f.v, f.a, circle->radius});
     }
     if (auto c = ProjectedNormalLinesPoint(s, f)) {
       double r = 0;
@@ -1217,16 +1243,17 @@ absl::StatusOr<LocalFit> FitConeLocal(const Prepared& ps, const FitOptions& opti
       theta = -theta;
     }
     if (kHalfPi - theta < 1.0 / limit) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          "cone fit degenerates to a plane (half angle ", theta, " rad, within 1/max_size_ratio "
-          "of pi/2)"));
+      return absl::FailedPreconditionError(
+          absl::StrCat("cone fit degenerates to a plane (half angle ", theta,
+                       " rad, within 1/max_size_ratio "
+                       "of pi/2)"));
     }
     const double t = std::tan(theta);
     const double apex_offset = st.r0 / t;  // apex = p0 - apex_offset a
     if (!(t > 0) || !std::isfinite(apex_offset) || std::abs(apex_offset) >= limit) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          "cone fit degenerates to a cylinder (half angle ", theta,
-          " rad: the apex is beyond max_size_ratio x the sample size)"));
+      return absl::FailedPreconditionError(
+          absl::StrCat("cone fit degenerates to a cylinder (half angle ", theta,
+                       " rad: the apex is beyond max_size_ratio x the sample size)"));
     }
     ConeParams p;
     p.apex = st.p0 - apex_offset * a;
@@ -1344,15 +1371,32 @@ absl::StatusOr<LocalFit> FitTorusLocal(const Prepared& ps, const FitOptions& opt
   }
   const double min_ratio = options.min_torus_major_ratio;
   auto finish = [&](const TorusModel::State& st) -> absl::StatusOr<TorusParams> {
-    if (!(st.big_r < limit) || !(st.r < limit)) {
+    if (!(st.r < limit)) {
+      return absl::FailedPreconditionError(
+          "torus fit degenerates to a cone or plane (minor radius beyond max_size_ratio x the "
+          "sample size)");
+    }
+    if (!(st.big_r < limit)) {
       return absl::FailedPreconditionError(
           "torus fit degenerates to a cylinder (major radius beyond max_size_ratio x the "
           "sample size)");
     }
     if (st.big_r < min_ratio * st.r) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          "torus fit degenerates to a sphere (major radius ", st.big_r / st.r,
-          " x the minor radius, below min_torus_major_ratio)"));
+      return absl::FailedPreconditionError(
+          absl::StrCat("torus fit degenerates to a sphere (major radius ", st.big_r / st.r,
+                       " x the minor radius, below min_torus_major_ratio)"));
+    }
+    if (st.big_r < st.r) {
+      // A spindle torus crosses its axis at two singular points; one inside
+      // the sample's ball means the fit folds the surface there (a noisy
+      // plane or sphere cap can be "fitted" that way), not a CAD surface.
+      const double h = std::sqrt(st.r * st.r - st.big_r * st.big_r);
+      const double apex = std::min((st.c + h * st.a).norm(), (st.c - h * st.a).norm());
+      if (apex <= ps.extent) {
+        return absl::FailedPreconditionError(
+            "torus fit is a spindle torus folded at its apex inside the sample (a degenerate "
+            "sphere or plane)");
+      }
     }
     TorusParams p;
     p.center = st.c;
@@ -1420,9 +1464,9 @@ absl::StatusOr<PrimitiveFit> FitPrepared(const Prepared& ps, PrimitiveType type,
                                          const FitOptions& options) {
   const int needed = MinimumSamplePoints(type);
   if (ps.full.size() < static_cast<size_t>(needed)) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "the sample has ", ps.full.size(), " points of positive weight; a ",
-        std::string(PrimitiveTypeName(type)), " needs at least ", needed));
+    return absl::InvalidArgumentError(
+        absl::StrCat("the sample has ", ps.full.size(), " points of positive weight; a ",
+                     std::string(PrimitiveTypeName(type)), " needs at least ", needed));
   }
   if (PrimitiveNeedsNormals(type)) {
     if (absl::Status st = NeedNormals(ps.full, type); !st.ok()) return st;
@@ -1527,9 +1571,9 @@ absl::StatusOr<std::vector<PrimitiveFit>> FitAllPrimitives(const FitSample& samp
   Prepared ps;
   if (absl::Status st = ValidateAndPrepare(sample, options, &ps); !st.ok()) return st;
   std::vector<PrimitiveFit> fits;
-  for (PrimitiveType type : {PrimitiveType::kPlane, PrimitiveType::kSphere,
-                             PrimitiveType::kCylinder, PrimitiveType::kCone,
-                             PrimitiveType::kTorus}) {
+  for (PrimitiveType type :
+       {PrimitiveType::kPlane, PrimitiveType::kSphere, PrimitiveType::kCylinder,
+        PrimitiveType::kCone, PrimitiveType::kTorus}) {
     if (ps.full.size() < static_cast<size_t>(MinimumSamplePoints(type))) continue;
     if (PrimitiveNeedsNormals(type) && !ps.full.has_normals()) continue;
     absl::StatusOr<PrimitiveFit> fit = FitPrepared(ps, type, options);
@@ -1566,8 +1610,8 @@ double PrimitiveDistance(const PrimitiveFit& fit, const Eigen::Vector3d& p) {
 }
 
 Eigen::Vector3d PrimitiveNormal(const PrimitiveFit& fit, const Eigen::Vector3d& p) {
-  const Vec3 n = std::visit([&](const auto& params) { return OutwardNormal(params, p); },
-                            fit.params);
+  const Vec3 n =
+      std::visit([&](const auto& params) { return OutwardNormal(params, p); }, fit.params);
   const bool is_plane = std::holds_alternative<PlaneParams>(fit.params);
   return (fit.inward && !is_plane) ? Vec3(-n) : n;
 }

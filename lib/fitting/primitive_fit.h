@@ -1,51 +1,60 @@
 // primitive_fit.h: orthogonal-distance fitting of planes, spheres, cylinders,
 // cones and tori to a point sample of a patch (paper section 4.3), with a
 // normal-based initialisation that works on partial patches (a fillet strip
-// of a few triangles, a 30 degree cap) and robust (Huber, then Tukey)
+// a few triangles wide, a 30 degree cap) and robust (Huber, then Tukey)
 // reweighting so that a few faces of a neighbouring surface do not bend the
 // fit.
 //
-// Method, per type (all of it in a local frame: origin at the weighted
-// centroid, unit = RMS radius of the points about it, so results do not
-// depend on units or pose):
-//  - plane: weighted PCA, iteratively reweighted.
-//  - sphere: Pratt's algebraic fit, and the point closest to all normal lines;
-//    the better one (median residual) is refined.
-//  - cylinder: axis = direction least spanned by the normals (smallest
-//    eigenvector of the weighted normal scatter), then a Pratt circle fit or
-//    the intersection of the normal lines in the plane orthogonal to it.
-//  - cone: the normals make a constant angle with the axis, so the axis is
-//    the normal of the plane best fitting the normal vectors (centred normal
-//    covariance; the cylinder axis is a second candidate), its position the
-//    point where the projected normal lines meet, the half angle from the
-//    mean normal.axis angle or from regressing radius on height.
+// Everything runs in a local frame (origin at the weighted centroid, unit =
+// RMS radius of the points about it), so results do not depend on units or
+// pose. Initial candidates, per type:
+//  - plane: weighted PCA.
+//  - sphere: Pratt's algebraic fit; the point closest to all normal lines.
+//  - cylinder: axis = the direction least spanned by the normals (smallest
+//    eigenvector of the weighted normal scatter); then a Pratt circle fit, or
+//    the point where the projected normal lines meet, in the plane
+//    orthogonal to it.
+//  - cone: the normals make a constant angle with the axis, so their tips lie
+//    on a plane whose normal is the axis (smallest eigenvector of the centred
+//    normal covariance; the cylinder axis is a second candidate, for nearly
+//    cylindrical cones); the axis position is where the projected normal
+//    lines meet; the half angle comes from the mean normal.axis or from
+//    regressing radius on height.
 //  - torus: every normal line meets the axis; the axis is the line closest to
-//    all of them in the Pluecker sense (smallest eigenvectors of a 6x6
-//    scatter, with the pencil of the two smallest resolved by the Pluecker
-//    constraint), then the minor circle is fitted in the meridian half-plane.
-// Every initialisation is refined by Levenberg-Marquardt on the signed
-// orthogonal distances, inside an iteratively reweighted loop (weights =
-// sample weight x Huber/Tukey weight of residual / (1.4826 MAD)). Samples
-// larger than FitOptions::max_subsample are fitted on a deterministic
-// stratified subsample first and polished on the full sample, so the cost is
-// linear in the sample size.
+//    all of them in the Pluecker sense (a . (q_i x n_i) + n_i . m = 0, linear
+//    in the axis (a, m): smallest eigenvectors of a 6x6 scatter, the pencil
+//    of the two smallest resolved by the Pluecker constraint a . m = 0); then
+//    the minor circle in the meridian half-plane (Pratt, or normal lines).
+// Each candidate is screened by a short Huber-weighted Levenberg-Marquardt
+// run on the signed orthogonal distances; the best (median residual) is
+// refined by iteratively reweighted LM (weights = sample weight x Huber, then
+// Tukey, weight of residual / (1.4826 MAD)). Samples larger than
+// FitOptions::max_subsample are fitted on a deterministic stratified
+// subsample and then polished on all points (a few reweighted Gauss-Newton
+// steps), so the cost is linear in the sample size and the result is, to
+// about 1 % of its statistical error, that of a fit to every point.
 //
-// Degenerate limits. Some types contain others as limits, and a fit that runs
-// into such a limit is reported as FAILED_PRECONDITION, not as a primitive
-// with absurd parameters:
-//  - a sphere or cylinder whose radius, or a torus whose major radius, or a
-//    cone whose apex is more than max_size_ratio x the sample size away (a
-//    plane; a cylinder; a cone with half angle -> 0 is a cylinder);
-//  - a cone whose half angle is within 1 / max_size_ratio of 90 degrees (a
-//    plane);
-//  - a torus whose major radius is below min_torus_major_ratio x its minor
-//    radius (a sphere: R = 0 leaves the axis undetermined).
+// Degenerate limits. Some types contain others as limits; a fit that runs
+// into one is FAILED_PRECONDITION, not a primitive with absurd parameters:
+//  - sphere or cylinder radius beyond max_size_ratio x the sample size: a
+//    plane;
+//  - cone apex beyond max_size_ratio x the size (half angle -> 0): a
+//    cylinder; half angle within 1 / max_size_ratio of 90 degrees: a plane;
+//  - torus major radius R beyond max_size_ratio x the size: a cylinder along
+//    the tube (or a cone or plane when the minor radius r grows too, the
+//    meridian circle tending to a line); R below min_torus_major_ratio x r:
+//    a sphere (R = 0 leaves the axis undetermined); a spindle torus (R < r)
+//    with a singular apex inside the sample: a folded sphere or plane;
+//  - a cylinder is also the torus limit R, r -> infinity with R - r fixed
+//    (the inner equator), reported the same way once R exceeds the limit.
 // Samples that admit no surface at all (points all coincide or are collinear)
-// are INVALID_ARGUMENT. Near a limit the fitted types are close in rms: a
-// torus strip with R >> strip length is, within the noise, a cylinder along
-// the tube; a cylinder is a cone of tiny half angle or a torus of huge R. In
-// noise any more general type fits slightly better than the nested one, so
-// use SimplestAdequateFit() to choose a type, not the raw rms order.
+// are INVALID_ARGUMENT. Below the limits the nested types are close in rms:
+// a torus strip whose tube-centre line bends by less than the noise over
+// the strip (sagitta L^2 / 8R) is, within the noise, a cylinder along the
+// tube; a noisy cylinder is fitted a little better by a cone of tiny half
+// angle or a torus of huge R. More general types always fit noise slightly
+// better, so choose a type with SimplestAdequateFit(), not the raw rms
+// order.
 #ifndef BLENDSEG_FITTING_PRIMITIVE_FIT_H_
 #define BLENDSEG_FITTING_PRIMITIVE_FIT_H_
 
@@ -89,7 +98,8 @@ bool PrimitiveNeedsNormals(PrimitiveType type);
 enum class RobustLoss {
   kLeastSquares,  // plain orthogonal least squares
   kHuber,         // Huber weights, k = huber_k sigma
-  kTukey,         // two Huber rounds, then Tukey's biweight, c = tukey_c sigma
+  kTukey,         // Huber while screening and for one round, then Tukey's
+                  // biweight, c = tukey_c sigma (rejects far outliers)
 };
 
 struct FitOptions {
@@ -103,24 +113,31 @@ struct FitOptions {
   // Gauss-Newton step each on the full sample.
   int max_robust_rounds = 8;
   int max_iterations = 20;
-  // Convergence: parameter step below tolerance x (1 + size of the primitive)
-  // in the local frame (unit = RMS radius of the sample); a reweighting round
-  // converges when it moves the parameters by less than 10 x that.
+  // Convergence: an LM step below tolerance x (1 + size of the primitive) in
+  // the local frame (unit = RMS radius of the sample). Reweighting converges
+  // only linearly (about 0.15 per round for Tukey), so a round also counts as
+  // converged when its step is statistically negligible: below 0.05 standard
+  // errors of the fit (s' J'WJ s <= (0.05 sigma)^2).
   double tolerance = 1e-8;
   // Larger samples are first fitted on this many points (stratified by index,
-  // deterministic), then polished on all. 0 = always use every point.
+  // deterministic), then polished on all. 0 = always use every point; else
+  // at least 64.
   int max_subsample = 2048;
   // Degenerate limits, see the file comment.
   double max_size_ratio = 1e4;
   double min_torus_major_ratio = 1e-3;
 };
+// Options out of range (k, c, tolerance <= 0; caps < 1; max_subsample in
+// 1..63; max_size_ratio <= 1; min_torus_major_ratio outside [0, 1)) are
+// INVALID_ARGUMENT.
 
 using PrimitiveFitParams =
     std::variant<PlaneParams, SphereParams, CylinderParams, ConeParams, TorusParams>;
 
 // PrimitiveFit: the fitted primitive in the sample's coordinates.
-//  - plane: point = the weighted centroid's foot on the plane, normal along the sample's
-//    normals (as they are given: no flip), else sign canonical (see below);
+//  - plane: point = the foot of the weighted centroid; normal oriented to
+//    agree with the weighted sum of the sample's normals (without normals:
+//    canonical sign, see below);
 //  - sphere: centre, radius;
 //  - cylinder: axis_point = the axis point closest to the weighted centroid;
 //  - cone: apex, axis_dir from the apex into the nappe holding the sample;
@@ -135,9 +152,9 @@ struct PrimitiveFit {
   // a concave fillet). PrimitiveNormal follows it. Always false for planes and
   // for samples without normals.
   bool inward = false;
-  double rms = 0;  // sqrt(sum w d^2 / sum w), d = PrimitiveDistance
-  double max = 0;  // over points of positive weight
-  int iterations = 0;   // Levenberg-Marquardt steps (planes: PCA solves)
+  double rms = 0;      // sqrt(sum w d^2 / sum w), d = PrimitiveDistance
+  double max = 0;      // over points of positive weight
+  int iterations = 0;  // LM / Gauss-Newton steps taken for the chosen candidate
   bool converged = false;
 };
 
@@ -161,9 +178,14 @@ absl::StatusOr<std::vector<PrimitiveFit>> FitAllPrimitives(const FitSample& samp
 
 // SimplestAdequateFit: among fits, the one of fewest parameters whose rms is
 // at most max(absolute_tolerance, (1 + relative_margin) x the smallest rms).
-// nullptr for an empty list. The pointer is into fits.
+// nullptr for an empty list. The pointer is into fits. The default margin:
+// with 100 noisy points, two extra parameters fitted to pure noise lowered
+// the rms by over 5 % in 1 of 30 noise samples (a cylinder strip against a
+// torus whose inner equator hugs it), by 10 % in none of 60; a real
+// difference of type (a torus strip against its best cylinder) is far
+// larger. absolute_tolerance is e.g. the mesh's chordal tolerance.
 const PrimitiveFit* SimplestAdequateFit(const std::vector<PrimitiveFit>& fits,
-                                        double relative_margin = 0.05,
+                                        double relative_margin = 0.1,
                                         double absolute_tolerance = 0);
 
 // PrimitiveDistance: unsigned distance from p to the surface, in closed form.
@@ -175,11 +197,11 @@ double PrimitiveDistance(const PrimitiveFit& fit, const Eigen::Vector3d& p);
 // PrimitiveNormal: unit normal of the surface at the foot point of p (the
 // closest surface point). Orientation: planes use the fitted normal; the
 // others point away from the centre / axis / tube-centre circle, reversed
-// when fit.inward. Where the foot point is not unique or the normal is
-// undefined (sphere centre, a point on a cylinder axis, a cone apex foot
-// point, the tube-centre circle) it returns the direction from the foot point
-// set's natural representative (e.g. (p - apex) / |p - apex| for the apex),
-// or an arbitrary unit vector orthogonal to the axis when p is on it.
+// when fit.inward. Where that normal is undefined or the foot point is not
+// unique it still returns a unit vector: (p - apex) / |p - apex| when the
+// cone's apex is the foot point; the radial direction for p on a torus's
+// tube-centre circle; an arbitrary unit vector orthogonal to the axis for p
+// on a cylinder or torus axis; +z at a sphere's centre.
 Eigen::Vector3d PrimitiveNormal(const PrimitiveFit& fit, const Eigen::Vector3d& p);
 
 }  // namespace blendseg

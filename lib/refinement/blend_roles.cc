@@ -160,8 +160,24 @@ absl::StatusOr<std::vector<Patch>> ClassifyPatches(const Mesh& mesh, const FaceG
                                                    const BlendRoleOptions& options,
                                                    const RunContext& context) {
   const int32_t count = static_cast<int32_t>(regions.regions.size());
-  const double cos_fitted = std::cos(options.tangent_angle);
   const double cos_mesh = std::cos(options.tangent_angle_mesh);
+
+  // Where the boundary between a blend of radius r and its support lies is
+  // only known to within the distance tolerance: a surface that departs
+  // from its tangent plane by at most `tolerance` has turned by up to
+  // sqrt(2 tolerance / r) there. That much is added to the tangent angle
+  // of a boundary with a sphere, cylinder or torus (exact meshes: a few
+  // degrees; noisy scans: much more).
+  std::vector<double> slack(count, 0.0);
+  for (int32_t r = 0; r < count; ++r) {
+    const std::optional<PrimitiveFit>& fit = regions.regions[r].fit;
+    if (!fit) continue;
+    double radius = 0;
+    if (const auto* c = std::get_if<CylinderParams>(&fit->params)) radius = c->radius;
+    if (const auto* t = std::get_if<TorusParams>(&fit->params)) radius = t->minor_radius;
+    if (const auto* q = std::get_if<SphereParams>(&fit->params)) radius = q->radius;
+    if (radius > 0) slack[r] = std::sqrt(2 * regions.tolerance / radius);
+  }
 
   // Boundaries between regions, with their tangent part.
   std::vector<std::map<int32_t, Boundary>> boundaries(count);
@@ -177,7 +193,9 @@ absl::StatusOr<std::vector<Patch>> ClassifyPatches(const Mesh& mesh, const FaceG
     bool tangent;
     if (fr && fs) {
       const Vec3 m = 0.5 * (p0 + p1);
-      tangent = std::abs(PrimitiveNormal(*fr, m).dot(PrimitiveNormal(*fs, m))) >= cos_fitted;
+      const double limit = options.tangent_angle + std::max(slack[r], slack[s]);
+      tangent = std::abs(PrimitiveNormal(*fr, m).dot(PrimitiveNormal(*fs, m))) >=
+                std::cos(std::min(limit, 1.2));
     } else {
       tangent = FaceNormal(mesh, arc.f).dot(FaceNormal(mesh, arc.g)) >= cos_mesh;
     }

@@ -129,19 +129,31 @@ class Refiner {
       if (added == 0) break;
       Grow();
       MergeCompatibleNeighbours();
+      BLENDSEG_CHECK_CANCEL();
     }
     // No fitted region keeps a face its primitive does not fit; whatever
     // is left after a last growth becomes its own (fitted or free-form)
     // region.
     StripUnfitFaces();
     Grow();
+    BLENDSEG_CHECK_CANCEL();
     FitLeftovers(/*final_round=*/true);
+    BLENDSEG_CHECK_CANCEL();
+    MergeCompatibleNeighbours();
+    BLENDSEG_CHECK_CANCEL();
     AbsorbSmallRegions();
     BLENDSEG_CHECK_CANCEL();
     return Finish(round + 1);
   }
 
  private:
+  // Polled inside the long loops below (cheap: an atomic load); a loop that
+  // sees it stops early and Run() returns the cancellation status at its
+  // next check.
+  bool Cancelled() const {
+    return context_.cancel != nullptr && context_.cancel->IsCancelled();
+  }
+
   // Per-thread scratch of Sample / VertexDistances: a slot per mesh vertex
   // (-1 between calls) and the vertices touched.
   struct Scratch {
@@ -359,7 +371,9 @@ class Refiner {
       UnionFind merged_into(static_cast<int32_t>(regions_.size()));
       std::vector<size_t> faces_at_fit(regions_.size(), 0);
       for (size_t r = 0; r < regions_.size(); ++r) faces_at_fit[r] = regions_[r].faces.size();
+      int64_t visited = 0;
       for (const auto& [length, first, second] : Adjacency()) {
+        if (++visited % 256 == 0 && Cancelled()) return;
         const int32_t a = merged_into.Find(first), b = merged_into.Find(second);
         if (a == b) continue;
         Region& ra = regions_[a];
@@ -372,6 +386,13 @@ class Refiner {
         bool merge = false;
         std::optional<PrimitiveFit> union_fit;
         if (InlierAreaFraction(FacesOf(small), *regions_[large].fit) >= options_.inlier_fraction) {
+          merge = true;
+        } else if (ra.fit->type == rb.fit->type &&
+                   InlierAreaFraction(FacesOf(large), *regions_[small].fit) >=
+                       options_.inlier_fraction) {
+          // The smaller piece's primitive may be the better-determined one
+          // (a fit on a short stretch of a narrow strip can drift).
+          union_fit = regions_[small].fit;
           merge = true;
         } else if (fa.size() + fb.size() <= kMaxUnionFaces && SmoothJoin(a, b)) {
           std::vector<int32_t> both = fa;
@@ -453,15 +474,23 @@ class Refiner {
 
   // Faces a fitted region's primitive does not fit become unassigned.
   void StripUnfitFaces() {
-    for (int32_t f = 0; f < num_faces_; ++f) {
-      const int32_t r = face_region_[f];
-      if (r < 0) continue;
-      if (!regions_[r].fit) {
-        face_region_[f] = kUnassigned;  // unfitted regions are re-split later
-      } else if (!Fits(f, *regions_[r].fit)) {
-        face_region_[f] = kUnassigned;
-        regions_[r].stale = true;
+    // The fit test is independent per face: run it in parallel, apply after.
+    std::vector<uint8_t> strip(num_faces_, 0);
+    auto test_range = [&](int64_t begin, int64_t end) {
+      for (int64_t f = begin; f < end; ++f) {
+        const int32_t r = face_region_[f];
+        if (r < 0) continue;
+        strip[f] = !regions_[r].fit || !Fits(static_cast<int32_t>(f), *regions_[r].fit);
       }
+    };
+    RunContext cancel_only;
+    cancel_only.cancel = context_.cancel;
+    if (!ParallelFor(num_faces_, cancel_only, Stage::kPatches, test_range, 1).ok()) return;
+    for (int32_t f = 0; f < num_faces_; ++f) {
+      if (!strip[f]) continue;
+      const int32_t r = face_region_[f];
+      face_region_[f] = kUnassigned;  // unfitted regions are re-split later
+      regions_[r].stale = true;
     }
     for (Region& region : regions_) {
       if (!region.fit) {
@@ -488,7 +517,9 @@ class Refiner {
       const int32_t r = face_region_[f];
       if (r >= 0 && regions_[r].fit) offer(f);
     }
+    int64_t popped = 0;
     while (!queue.empty()) {
+      if (++popped % 4096 == 0 && Cancelled()) return;
       const auto [residual, f, r] = queue.top();
       queue.pop();
       if (face_region_[f] != kUnassigned) continue;
@@ -504,6 +535,7 @@ class Refiner {
     for (int pass = 0; pass < 2; ++pass) {
       std::vector<std::pair<int32_t, int32_t>> moves;
       for (int32_t f = 0; f < num_faces_; ++f) {
+        if (f % 4096 == 0 && Cancelled()) return;
         const int32_t r = face_region_[f];
         if (r < 0 || !regions_[r].fit) continue;
         double own = -1;
@@ -538,8 +570,9 @@ class Refiner {
   // and fits the parts; returns the pieces, each with its fit or none.
   void SplitAndFit(std::vector<int32_t> faces, int depth,
                    std::vector<std::pair<std::vector<int32_t>, std::optional<PrimitiveFit>>>* out) {
-    std::optional<PrimitiveFit> fit = FitAndChoose(faces, 0, 3);
-    if (fit || depth >= 2 || faces.size() < 2) {
+    std::optional<PrimitiveFit> fit;
+    if (!Cancelled()) fit = FitAndChoose(faces, 0, 3);
+    if (fit || depth >= 2 || faces.size() < 2 || Cancelled()) {
       out->emplace_back(std::move(faces), std::move(fit));
       return;
     }
@@ -600,6 +633,7 @@ class Refiner {
     }
     int added = 0;
     for (std::vector<int32_t>& faces : leftovers) {
+      if (Cancelled()) return added;
       if (faces.empty()) continue;
       std::vector<std::pair<std::vector<int32_t>, std::optional<PrimitiveFit>>> pieces;
       SplitAndFit(std::move(faces), 0, &pieces);
@@ -693,6 +727,21 @@ class Refiner {
                                          InlierAreaFraction(region.faces, *fit)
                        ? refit[0]
                        : *fit;
+      // A narrow torus strip is within tolerance of a sphere (small tube
+      // radius) or a cylinder (large ring radius), and the simpler type won
+      // above. Where the torus is clearly better (a third of the rms, and
+      // the simpler fit's rms well above the noise), the data says torus.
+      if ((region.fit->type == PrimitiveType::kSphere ||
+           region.fit->type == PrimitiveType::kCylinder) &&
+          region.fit->rms > 0.1 * tolerance_) {
+        const PrimitiveType torus[] = {PrimitiveType::kTorus};
+        std::vector<PrimitiveFit> alternative = FitTypes(region.faces, torus);
+        if (!alternative.empty() && alternative[0].rms < region.fit->rms / 3 &&
+            InlierAreaFraction(region.faces, alternative[0]) >=
+                InlierAreaFraction(region.faces, *region.fit)) {
+          region.fit = alternative[0];
+        }
+      }
       // rms / max over this region's vertices.
       const std::vector<double> d = VertexDistances(region.faces, *region.fit);
       double sum2 = 0, worst = 0;

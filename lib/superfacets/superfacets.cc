@@ -188,7 +188,7 @@ absl::StatusOr<Superfacets> BuildSuperfacets(const Mesh& mesh, const FaceGraph& 
     out.face_superfacet = assignment;
     out.iterations = iteration;
     context.Report(Stage::kSuperfacets,
-                   0.2 + 0.8 * (iteration + 1) / (options.max_iterations + 1.0),
+                   0.2 + 0.8 * (iteration + 1) / (options.max_iterations + 2.0),
                    absl::StrCat("iteration ", iteration, ": ", changed, " faces moved"));
     if (iteration > 0 && changed <= options.converged_fraction * num_faces) {
       out.converged = true;

@@ -589,6 +589,15 @@ def run_checks(th, base_rows, inv_diffs, complete_groups):
                         % (v, "/".join(inv["metrics"]), d["n"], d["worst"]), "metric": "max_abs_diff",
                         "target": inv["target"], "floor": inv["floor"], "value": value, "better": "lower",
                         "verdict": verdict(value, inv["target"], inv["floor"], "lower")})
+        # Noisy meshes have their own floor (see thresholds.json).
+        nd = d.get("noisy")
+        if nd is not None and nd["n"] > 0:
+            fl = inv.get("floor_noisy", inv["floor"])
+            results.append({"id": "invariance.%s.noisy" % v,
+                            "scope": "%s vs base, noisy meshes, max |diff| over %d meshes (worst: %s)"
+                            % (v, nd["n"], nd["worst"]), "metric": "max_abs_diff",
+                            "target": inv["target"], "floor": fl, "value": nd["max_diff"],
+                            "better": "lower", "verdict": verdict(nd["max_diff"], inv["target"], fl, "lower")})
     return results, any(r["verdict"] == "FAIL" for r in results)
 
 
@@ -916,8 +925,14 @@ def main_run(a):
     for v in variants:
         if v == "base":
             continue
-        table, inv_diffs[v] = compare_variant(rows_by_variant["base"], rows_by_variant[v],
+        noisy = set(th["groups"].get("noisy", []))
+        clean_rows = [r for r in rows_by_variant[v] if r["name"] not in noisy]
+        noisy_rows = [r for r in rows_by_variant[v] if r["name"] in noisy]
+        table, inv_diffs[v] = compare_variant(rows_by_variant["base"], clean_rows,
                                               th["invariance"]["metrics"], tol)
+        noisy_table, inv_diffs[v]["noisy"] = compare_variant(
+            rows_by_variant["base"], noisy_rows, th["invariance"]["metrics"], tol)
+        table = table + noisy_table
         print_compare(v, table, tol)
     if vsa_rows:
         md, vmean = md_table(vsa_rows, "VSA baseline (CGAL L2,1, planes only), base variant", extra)

@@ -133,6 +133,26 @@ TEST(SegmentTest, CancelledRunStopsWithCancelled) {
   EXPECT_THAT(Segment(box.mesh, context), StatusIs(absl::StatusCode::kCancelled, HasSubstr("during")));
 }
 
+// A cancellation that arrives while a stage runs stops that stage at its
+// next check: no later stage starts.
+TEST(SegmentTest, CancellationDuringAStageStopsThatStage) {
+  const LabelledMesh box = TestBox();
+  for (Stage victim : {Stage::kCurvature, Stage::kSuperfacets, Stage::kPatches}) {
+    SCOPED_TRACE(StageName(victim));
+    CancelToken token;
+    Stage last = Stage::kDecode;
+    RunContext context;
+    context.cancel = &token;
+    context.progress = [&](Stage stage, double fraction, std::string_view) {
+      last = std::max(last, stage);
+      if (stage == victim && fraction > 0) token.Cancel();
+    };
+    EXPECT_THAT(Segment(box.mesh, context),
+                StatusIs(absl::StatusCode::kCancelled, HasSubstr(StageName(victim))));
+    EXPECT_EQ(last, victim);
+  }
+}
+
 TEST(SegmentTest, OutOfRangeOptionIsInvalidArgument) {
   SegmentOptions options;
   options.initial_labelling.sigma1 = -1;
