@@ -1,0 +1,3 @@
+# tests/fitting: primitive fitting on analytic samples.
+blendseg_add_test(primitive_fit_test SOURCES primitive_fit_test.cc LIBS blendseg_fitting
+                  LABELS fitting)
