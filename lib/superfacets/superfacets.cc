@@ -168,7 +168,11 @@ absl::StatusOr<Superfacets> BuildSuperfacets(const Mesh& mesh, const FaceGraph& 
         if (a < 0) continue;
         const int32_t g = graph.Neighbour(f, k);
         const double nd = d + weight[a];
-        if (nd < distance[g] || (nd == distance[g] && assignment[f] < assignment[g])) {
+        // Strict: on a tie the face keeps the centre whose wave reached it
+        // first (heap order is (distance, face), so this is deterministic).
+        // Re-pushing on ties cascades across the equal-distance fronts of
+        // structured grids.
+        if (nd < distance[g]) {
           distance[g] = nd;
           assignment[g] = assignment[f];
           frontier.push({nd, g});
