@@ -258,6 +258,22 @@ class Refiner {
     return total > 0 ? in / total : 0;
   }
 
+  // Whether faces covering at least inlier_fraction of the area fit `fit`;
+  // stops at the first face that makes that impossible (most merge
+  // candidates fail within a few faces).
+  bool MostlyFits(const std::vector<int32_t>& faces, const PrimitiveFit& fit) const {
+    double total = 0;
+    for (int32_t f : faces) total += area_[f];
+    const double budget = (1 - options_.inlier_fraction) * total;
+    double misfit = 0;
+    for (int32_t f : faces) {
+      if (Fits(f, fit)) continue;
+      misfit += area_[f];
+      if (misfit > budget) return false;
+    }
+    return total > 0;
+  }
+
   // The simplest fit that the faces accept; among fits of one level, the
   // one with most inlier area (then least rms).
   std::optional<PrimitiveFit> ChooseFit(const std::vector<int32_t>& faces,
@@ -385,11 +401,10 @@ class Refiner {
         const int32_t large = a_larger ? a : b, small = a_larger ? b : a;
         bool merge = false;
         std::optional<PrimitiveFit> union_fit;
-        if (InlierAreaFraction(FacesOf(small), *regions_[large].fit) >= options_.inlier_fraction) {
+        if (MostlyFits(FacesOf(small), *regions_[large].fit)) {
           merge = true;
-        } else if (ra.fit->type == rb.fit->type &&
-                   InlierAreaFraction(FacesOf(large), *regions_[small].fit) >=
-                       options_.inlier_fraction) {
+        } else if (ra.fit->type == rb.fit->type && FacesOf(large).size() <= kMaxUnionFaces &&
+                   MostlyFits(FacesOf(large), *regions_[small].fit)) {
           // The smaller piece's primitive may be the better-determined one
           // (a fit on a short stretch of a narrow strip can drift).
           union_fit = regions_[small].fit;
@@ -406,9 +421,7 @@ class Refiner {
           union_fit = FitAndChoose(both, 0, max_level);
           // Each side must fit the union's primitive on its own, or a large
           // region would swallow a small one of another shape.
-          merge = union_fit.has_value() &&
-                  InlierAreaFraction(fa, *union_fit) >= options_.inlier_fraction &&
-                  InlierAreaFraction(fb, *union_fit) >= options_.inlier_fraction;
+          merge = union_fit.has_value() && MostlyFits(fa, *union_fit) && MostlyFits(fb, *union_fit);
         }
         if (!merge) continue;
         const int32_t keep = std::min(a, b), gone = std::max(a, b);
