@@ -44,6 +44,8 @@ constexpr PrimitiveType kAllTypes[] = {PrimitiveType::kPlane, PrimitiveType::kSp
 constexpr PrimitiveType kCheapTypes[] = {PrimitiveType::kPlane, PrimitiveType::kSphere,
                                          PrimitiveType::kCylinder};
 constexpr int kMinFacesToFit = 3;
+// Largest piece AbsorbSmallRegions treats as a noise island.
+constexpr int32_t kMaxIslandFaces = 20;
 
 // Returns from the enclosing Refiner method when the job was cancelled.
 #define BLENDSEG_CHECK_CANCEL()                                                 \
@@ -669,8 +671,10 @@ class Refiner {
       bool changed = false;
       std::vector<int32_t> best(regions_.size(), -1);
       std::vector<double> best_length(regions_.size(), 0);
+      std::vector<int32_t> neighbours(regions_.size(), 0);
       for (const auto& [length, a, b] : Adjacency()) {
         for (const auto& [x, y] : {std::make_pair(a, b), std::make_pair(b, a)}) {
+          ++neighbours[x];
           if (length > best_length[x]) {
             best_length[x] = length;
             best[x] = y;
@@ -684,12 +688,16 @@ class Refiner {
           regions_[r].alive = false;
           continue;
         }
+        if (best[r] < 0 || !regions_[best[r]].alive) continue;
         // Small fitted pieces are real (a planar face of a coarse CAD
         // tessellation may be two triangles); small unfitted ones are not.
-        if (regions_[r].fit || n >= options_.min_region_faces || best[r] < 0 ||
-            !regions_[best[r]].alive) {
-          continue;
-        }
+        // Except islands: a small piece inside one other region, joined to
+        // it without a sharp edge, is where noise pushed a few faces past
+        // the tolerance (no CAD face sits inside another tangentially).
+        const bool island = n < kMaxIslandFaces && neighbours[r] == 1 &&
+                            SmoothJoin(static_cast<int32_t>(r), best[r]);
+        if (regions_[r].fit && !island) continue;
+        if (!regions_[r].fit && n >= options_.min_region_faces && !island) continue;
         Absorb(best[r], static_cast<int32_t>(r));
         changed = true;
       }
