@@ -1522,6 +1522,17 @@ absl::StatusOr<PrimitiveFit> FitPrepared(const Prepared& ps, PrimitiveType type,
 
 }  // namespace
 
+PatchClass PatchClassOf(PrimitiveType type) {
+  switch (type) {
+    case PrimitiveType::kPlane: return PatchClass::kPlane;
+    case PrimitiveType::kSphere: return PatchClass::kSphere;
+    case PrimitiveType::kCylinder: return PatchClass::kCylinder;
+    case PrimitiveType::kCone: return PatchClass::kCone;
+    case PrimitiveType::kTorus: return PatchClass::kTorus;
+  }
+  return PatchClass::kFreeform;
+}
+
 std::string_view PrimitiveTypeName(PrimitiveType type) {
   switch (type) {
     case PrimitiveType::kPlane:

@@ -88,6 +88,10 @@ enum class PrimitiveType { kPlane, kSphere, kCylinder, kCone, kTorus };
 // "plane", "sphere", "cylinder", "cone", "torus".
 std::string_view PrimitiveTypeName(PrimitiveType type);
 
+// The patch class of a surface of this type (by geometry; whether it is a
+// blend is decided by its role, see refinement/blend_roles.h).
+PatchClass PatchClassOf(PrimitiveType type);
+
 // The fewest points (of positive weight) a type is fitted to: its number of
 // parameters (plane 3, sphere 4, cylinder 5, cone 6, torus 7).
 int MinimumSamplePoints(PrimitiveType type);

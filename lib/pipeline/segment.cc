@@ -107,17 +107,6 @@ std::optional<PrimitiveType> TypeOfLabel(SurfaceLabel label) {
   return std::nullopt;
 }
 
-PatchClass ClassOfType(PrimitiveType type) {
-  switch (type) {
-    case PrimitiveType::kPlane: return PatchClass::kPlane;
-    case PrimitiveType::kSphere: return PatchClass::kSphere;
-    case PrimitiveType::kCylinder: return PatchClass::kCylinder;
-    case PrimitiveType::kCone: return PatchClass::kCone;
-    case PrimitiveType::kTorus: return PatchClass::kTorus;
-  }
-  return PatchClass::kFreeform;
-}
-
 FitSample SampleOfFaces(const Mesh& mesh, const std::vector<int32_t>& faces) {
   FitSample sample;
   std::unordered_map<int32_t, int32_t> slot;
@@ -187,7 +176,7 @@ absl::StatusOr<PaperPatches> MakePaperPatches(const Mesh& mesh, const FaceGraph&
       patch.patch_class = PatchClass::kFreeform;
       continue;
     }
-    patch.patch_class = ClassOfType(best->type);
+    patch.patch_class = PatchClassOf(best->type);
     patch.rms_error = best->rms;
     patch.max_error = best->max;
     patch.params = std::visit([](const auto& params) -> PrimitiveParams { return params; },

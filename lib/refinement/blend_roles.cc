@@ -138,17 +138,6 @@ std::vector<Vec3> Trajectory(const Mesh& mesh, const std::vector<int32_t>& verti
   return points;
 }
 
-PatchClass ClassOfPrimitive(PrimitiveType type) {
-  switch (type) {
-    case PrimitiveType::kPlane: return PatchClass::kPlane;
-    case PrimitiveType::kSphere: return PatchClass::kSphere;
-    case PrimitiveType::kCylinder: return PatchClass::kCylinder;
-    case PrimitiveType::kCone: return PatchClass::kCone;
-    case PrimitiveType::kTorus: return PatchClass::kTorus;
-  }
-  return PatchClass::kFreeform;
-}
-
 PrimitiveParams ParamsOf(const PrimitiveFit& fit) {
   return std::visit([](const auto& p) -> PrimitiveParams { return p; }, fit.params);
 }
@@ -251,7 +240,7 @@ absl::StatusOr<std::vector<Patch>> ClassifyPatches(const Mesh& mesh, const FaceG
       patch.max_error = region.fit->max;
     }
     if (!blend) {
-      patch.patch_class = region.fit ? ClassOfPrimitive(region.fit->type) : PatchClass::kFreeform;
+      patch.patch_class = region.fit ? PatchClassOf(region.fit->type) : PatchClass::kFreeform;
       if (region.fit) patch.params = ParamsOf(*region.fit);
       continue;
     }
