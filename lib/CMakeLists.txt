@@ -49,6 +49,7 @@ add_library(blendseg_superfacet_labelling STATIC
 target_link_libraries(blendseg_superfacet_labelling PUBLIC blendseg_superfacets blendseg_labelling)
 
 add_library(blendseg_fitting STATIC
+  fitting/face_sample.cc
   fitting/plane_fit.cc
   fitting/primitive_fit.cc)
 target_link_libraries(blendseg_fitting PUBLIC blendseg_mesh blendseg_patches)

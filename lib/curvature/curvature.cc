@@ -32,12 +32,6 @@ Eigen::Matrix3d Unpack(const Sym3& t) {
   return m;
 }
 
-Eigen::Vector3d AnyPerpendicular(const Eigen::Vector3d& n) {
-  const Eigen::Vector3d axis =
-      std::abs(n.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
-  return n.cross(axis).normalized();
-}
-
 }  // namespace
 
 absl::StatusOr<FaceCurvature> ComputeFaceCurvature(const Mesh& mesh, const FaceGraph& graph,
@@ -59,19 +53,15 @@ absl::StatusOr<FaceCurvature> ComputeFaceCurvature(const Mesh& mesh, const FaceG
     normal[f] = FaceNormal(mesh, f);
     area[f] = FaceArea(mesh, f);
   }
-  std::vector<Sym3> arc_tensor(graph.arcs.size());
+  // Each face holds half of the tensor of each of its arcs, so that a ball's
+  // tensor is the sum over its faces (see below).
+  std::vector<Sym3> face_half_tensor(num_faces, Sym3::Zero());
   for (size_t a = 0; a < graph.arcs.size(); ++a) {
     const FaceGraph::Arc& arc = graph.arcs[a];
-    arc_tensor[a] = EdgeTensor(mesh.positions[arc.v1] - mesh.positions[arc.v0],
-                               SignedDihedralAngle(mesh, graph, static_cast<int32_t>(a)));
-  }
-
-  std::vector<Sym3> face_half_tensor(num_faces, Sym3::Zero());
-  for (int32_t f = 0; f < num_faces; ++f) {
-    for (int k = 0; k < 3; ++k) {
-      const int32_t a = graph.face_arcs[f][k];
-      if (a >= 0) face_half_tensor[f] += 0.5 * arc_tensor[a];
-    }
+    const Sym3 half = 0.5 * EdgeTensor(mesh.positions[arc.v1] - mesh.positions[arc.v0],
+                                       SignedDihedralAngle(mesh, graph, static_cast<int32_t>(a)));
+    face_half_tensor[arc.f] += half;
+    face_half_tensor[arc.g] += half;
   }
 
   const double radius = options.neighbourhood_radius * ComputeEdgeLengthStats(mesh).median;
@@ -123,7 +113,7 @@ absl::StatusOr<FaceCurvature> ComputeFaceCurvature(const Mesh& mesh, const FaceG
     double ka = solver.eigenvalues()[a], kb = solver.eigenvalues()[b];
     Eigen::Vector3d va = solver.eigenvectors().col(a), vb = solver.eigenvectors().col(b);
     if (!(va.allFinite() && vb.allFinite())) {
-      va = AnyPerpendicular(n);
+      va = n.unitOrthogonal();
       vb = n.cross(va);
       ka = kb = 0;
     }

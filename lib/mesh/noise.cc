@@ -78,9 +78,7 @@ absl::StatusOr<double> EstimateNoiseSigma(const Mesh& mesh, const RunContext& co
       }
       if (static_cast<int>(ring.size()) < kMinRingPoints || normal.squaredNorm() == 0) continue;
       const Eigen::Vector3d n = normal.normalized();
-      const Eigen::Vector3d helper =
-          std::abs(n.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
-      const Eigen::Vector3d a = n.cross(helper).normalized();
+      const Eigen::Vector3d a = n.unitOrthogonal();
       const Eigen::Vector3d b = n.cross(a);
       // Scale the frame by the ring's extent so the normal equations are
       // well conditioned at any unit.

@@ -9,6 +9,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "common/status_macros.h"
+#include "fitting/face_sample.h"
 #include "fitting/primitive_fit.h"
 #include "mesh/face_graph.h"
 #include "patches/components.h"
@@ -107,29 +108,6 @@ std::optional<PrimitiveType> TypeOfLabel(SurfaceLabel label) {
   return std::nullopt;
 }
 
-FitSample SampleOfFaces(const Mesh& mesh, const std::vector<int32_t>& faces) {
-  FitSample sample;
-  std::unordered_map<int32_t, int32_t> slot;
-  for (int32_t f : faces) {
-    const Eigen::Vector3d n = FaceNormal(mesh, f);
-    const double a = FaceArea(mesh, f);
-    for (int32_t v : mesh.faces[f]) {
-      auto [it, inserted] = slot.emplace(v, static_cast<int32_t>(sample.points.size()));
-      if (inserted) {
-        sample.points.push_back(mesh.positions[v]);
-        sample.normals.push_back(Eigen::Vector3d::Zero());
-        sample.weights.push_back(0);
-      }
-      sample.normals[it->second] += a * n;
-      sample.weights[it->second] += a / 3;
-    }
-  }
-  for (Eigen::Vector3d& n : sample.normals) {
-    n = n.squaredNorm() > 0 ? Eigen::Vector3d(n.normalized()) : Eigen::Vector3d::UnitZ();
-  }
-  return sample;
-}
-
 absl::StatusOr<PaperPatches> MakePaperPatches(const Mesh& mesh, const FaceGraph& graph,
                                               const Superfacets& superfacets,
                                               const SuperfacetLabelling& labelling,
@@ -162,7 +140,7 @@ absl::StatusOr<PaperPatches> MakePaperPatches(const Mesh& mesh, const FaceGraph&
       patch.params = BlendParams{};
       continue;
     }
-    const FitSample sample = SampleOfFaces(mesh, faces[p]);
+    const FitSample sample = SampleFaceVertices(mesh, faces[p]);
     std::optional<PrimitiveFit> best;
     for (PrimitiveType type : {PrimitiveType::kPlane, PrimitiveType::kSphere,
                                PrimitiveType::kCylinder, PrimitiveType::kCone,

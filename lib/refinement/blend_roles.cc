@@ -48,8 +48,7 @@ std::pair<double, double> AngularRange(std::vector<double> angles) {
 
 // An orthonormal frame (u, v) perpendicular to the unit axis.
 std::pair<Vec3, Vec3> Frame(const Vec3& axis) {
-  const Vec3 helper = std::abs(axis.x()) < 0.9 ? Vec3::UnitX() : Vec3::UnitY();
-  const Vec3 u = axis.cross(helper).normalized();
+  const Vec3 u = axis.unitOrthogonal();
   return {u, axis.cross(u)};
 }
 

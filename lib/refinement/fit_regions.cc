@@ -14,6 +14,7 @@
 #include "absl/strings/str_cat.h"
 #include "common/parallel.h"
 #include "common/union_find.h"
+#include "fitting/face_sample.h"
 #include "common/status_macros.h"
 #include "mesh/noise.h"
 #include "mesh/part_scale.h"
@@ -178,32 +179,8 @@ class Refiner {
 
   // The distinct vertices of `faces`, with normals averaged over those faces
   // only (so that a vertex on an edge gets the normal of this side).
-  FitSample Sample(const std::vector<int32_t>& faces) const { return Sample(faces, LocalScratch()); }
-  FitSample Sample(const std::vector<int32_t>& faces, Scratch& scratch) const {
-    std::vector<int32_t>& vertex_slot_ = scratch.vertex_slot;
-    std::vector<int32_t>& touched_ = scratch.touched;
-    FitSample sample;
-    touched_.clear();
-    for (int32_t f : faces) {
-      for (int32_t v : mesh_.faces[f]) {
-        if (vertex_slot_[v] < 0) {
-          vertex_slot_[v] = static_cast<int32_t>(sample.points.size());
-          touched_.push_back(v);
-          sample.points.push_back(mesh_.positions[v]);
-          sample.normals.push_back(Vec3::Zero());
-          sample.weights.push_back(0);
-        }
-        const int32_t slot = vertex_slot_[v];
-        sample.normals[slot] += area_[f] * normal_[f];
-        sample.weights[slot] += area_[f] / 3;
-      }
-    }
-    for (int32_t v : touched_) vertex_slot_[v] = -1;
-    for (Vec3& n : sample.normals) {
-      const double len = n.norm();
-      n = len > 0 ? Vec3(n / len) : Vec3::UnitZ();
-    }
-    return sample;
+  FitSample Sample(const std::vector<int32_t>& faces) const {
+    return SampleFaceVertices(mesh_, faces, &LocalScratch().vertex_slot);
   }
 
   template <typename Types>
