@@ -1,11 +1,17 @@
 #include "cli.h"
 
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <optional>
 #include <set>
+#include <sstream>
+#include <utility>
 
 #include "absl/status/statusor.h"
 #include "absl/strings/ascii.h"
@@ -94,6 +100,86 @@ std::optional<UsageError> Parse(const std::string& command, const std::vector<st
   return std::nullopt;
 }
 
+// ReadFlagFile reads the whole file a connection flag names.
+absl::StatusOr<std::string> ReadFlagFile(const std::string& flag, const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    const int error = errno;
+    const std::string message = absl::StrCat(flag, ": cannot open ", path, ": ",
+                                             std::strerror(error));
+    if (error == EACCES || error == EPERM) return absl::PermissionDeniedError(message);
+    if (error == ENOENT || error == ENOTDIR) return absl::NotFoundError(message);
+    return absl::InvalidArgumentError(message);
+  }
+  std::ostringstream content;
+  content << in.rdbuf();
+  if (in.bad()) return absl::DataLossError(absl::StrCat(flag, ": cannot read ", path));
+  if (content.str().empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(flag, ": ", path, " is empty"));
+  }
+  return content.str();
+}
+
+// TokenFrom returns the first non-blank line of a token file or variable,
+// trimmed; INVALID_ARGUMENT when there is none.
+absl::StatusOr<std::string> TokenFrom(const std::string& source, const std::string& text) {
+  for (absl::string_view line : absl::StrSplit(text, '\n')) {
+    const absl::string_view token = absl::StripAsciiWhitespace(line);
+    if (!token.empty()) return std::string(token);
+  }
+  return absl::InvalidArgumentError(absl::StrCat(source, " holds no token"));
+}
+
+// ConnectionSecurityFromArgs reads the TLS and token flags (and
+// BLENDSEG_AUTH_TOKEN), including the files they name. Any TLS file or
+// --tls-server-name implies --tls.
+std::optional<UsageError> ConnectionSecurityFromArgs(const ParsedArgs& a, ConnectionOptions* c,
+                                                     absl::Status* file_error) {
+  if (a.Get("--tls-cert").has_value() != a.Get("--tls-key").has_value()) {
+    return UsageError{"--tls-cert and --tls-key go together (the client certificate and its key)"};
+  }
+  TlsOptions& tls = c->tls;
+  tls.enabled = a.Has("--tls");
+  const std::pair<const char*, std::string*> pem_flags[] = {
+      {"--tls-ca", &tls.root_certs_pem},
+      {"--tls-cert", &tls.cert_chain_pem},
+      {"--tls-key", &tls.private_key_pem}};
+  for (const auto& [flag, target] : pem_flags) {
+    const auto path = a.Get(flag);
+    if (!path) continue;
+    if (path->empty()) return UsageError{absl::StrCat(flag, " needs a FILE")};
+    absl::StatusOr<std::string> pem = ReadFlagFile(flag, *path);
+    if (!pem.ok()) {
+      *file_error = pem.status();
+      return std::nullopt;
+    }
+    *target = *std::move(pem);
+    tls.enabled = true;
+  }
+  if (auto name = a.Get("--tls-server-name")) {
+    if (name->empty()) return UsageError{"--tls-server-name needs a NAME"};
+    tls.server_name_override = *name;
+    tls.enabled = true;
+  }
+
+  std::optional<absl::StatusOr<std::string>> token;
+  if (auto path = a.Get("--auth-token-file")) {
+    if (path->empty()) return UsageError{"--auth-token-file needs a FILE"};
+    absl::StatusOr<std::string> text = ReadFlagFile("--auth-token-file", *path);
+    token = text.ok() ? TokenFrom(*path, *text) : text;
+  } else if (const char* env = std::getenv("BLENDSEG_AUTH_TOKEN"); env != nullptr && *env) {
+    token = TokenFrom("BLENDSEG_AUTH_TOKEN", env);
+  }
+  if (token.has_value()) {
+    if (!token->ok()) {
+      *file_error = token->status();
+      return std::nullopt;
+    }
+    c->auth_token = **std::move(token);
+  }
+  return std::nullopt;
+}
+
 // ConnectionFromArgs reads --server, --timeout and --lb.
 std::optional<UsageError> ConnectionFromArgs(const ParsedArgs& a, ConnectionOptions* c) {
   if (auto server = a.Get("--server")) {
@@ -139,10 +225,14 @@ std::optional<UsageError> OptionsFromArgs(const ParsedArgs& a, v1::SegmentOption
   return std::nullopt;
 }
 
-const std::set<std::string> kConnectionFlags = {"--server", "--timeout", "--lb"};
+const std::set<std::string> kConnectionFlags = {
+    "--server",   "--timeout", "--lb",           "--tls-ca",
+    "--tls-cert", "--tls-key", "--tls-server-name", "--auth-token-file"};
+const std::set<std::string> kConnectionSwitches = {"--tls"};
 
 FlagSpec WithConnection(FlagSpec spec) {
   spec.value_flags.insert(kConnectionFlags.begin(), kConnectionFlags.end());
+  spec.switch_flags.insert(kConnectionSwitches.begin(), kConnectionSwitches.end());
   return spec;
 }
 
@@ -154,6 +244,17 @@ int ReportUsage(const CliStreams& s, const UsageError& e) {
 int ReportFailure(const CliStreams& s, const absl::Status& status) {
   s.err << FormatError(status) << '\n';
   return kExitFailure;
+}
+
+// ConnectFlags fills `c` from every connection flag. On a problem it reports
+// it and returns the exit code (2 for a bad flag, 1 for a file that cannot
+// be read).
+std::optional<int> ConnectFlags(const ParsedArgs& a, const CliStreams& s, ConnectionOptions* c) {
+  if (auto e = ConnectionFromArgs(a, c)) return ReportUsage(s, *e);
+  absl::Status file_error;
+  if (auto e = ConnectionSecurityFromArgs(a, c, &file_error)) return ReportUsage(s, *e);
+  if (!file_error.ok()) return ReportFailure(s, file_error);
+  return std::nullopt;
 }
 
 int CmdSegment(const std::vector<std::string>& args, const CliStreams& s) {
@@ -171,7 +272,7 @@ int CmdSegment(const std::vector<std::string>& args, const CliStreams& s) {
   options.out_dir = *out;
   options.face_initial_class = a.Has("--face-initial-class");
   options.face_curvature = a.Has("--face-curvature");
-  if (auto e = ConnectionFromArgs(a, &options.connection)) return ReportUsage(s, *e);
+  if (auto code = ConnectFlags(a, s, &options.connection)) return *code;
   if (auto e = QuantizationFromArgs(a, &options.quantization_bits)) return ReportUsage(s, *e);
   if (auto e = OptionsFromArgs(a, &options.options)) return ReportUsage(s, *e);
 
@@ -191,7 +292,7 @@ int CmdInfo(const std::vector<std::string>& args, const CliStreams& s) {
   }
   if (!a.positionals.empty()) return ReportUsage(s, {"info takes no positional arguments"});
   ConnectionOptions connection;
-  if (auto e = ConnectionFromArgs(a, &connection)) return ReportUsage(s, *e);
+  if (auto code = ConnectFlags(a, s, &connection)) return *code;
   absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(connection);
   if (!client.ok()) return ReportFailure(s, client.status());
   absl::StatusOr<v1::GetServerInfoResponse> info = (*client)->GetServerInfo();
@@ -224,7 +325,7 @@ int CmdHealth(const std::vector<std::string>& args, const CliStreams& s) {
   }
   if (!a.positionals.empty()) return ReportUsage(s, {"health takes no positional arguments"});
   ConnectionOptions connection;
-  if (auto e = ConnectionFromArgs(a, &connection)) return ReportUsage(s, *e);
+  if (auto code = ConnectFlags(a, s, &connection)) return *code;
   absl::StatusOr<std::unique_ptr<Client>> client = Client::Connect(connection);
   if (!client.ok()) return ReportFailure(s, client.status());
   const absl::Status status = (*client)->CheckHealth(a.Get("--service").value_or(""));
@@ -316,7 +417,7 @@ int CmdBench(const std::vector<std::string>& args, const CliStreams& s) {
       return ReportUsage(s, {absl::StrCat("--repeat must be 1..1000, got '", *v, "'")});
     }
   }
-  if (auto e = ConnectionFromArgs(a, &options.connection)) return ReportUsage(s, *e);
+  if (auto code = ConnectFlags(a, s, &options.connection)) return *code;
   if (auto e = QuantizationFromArgs(a, &options.quantization_bits)) return ReportUsage(s, *e);
   if (auto e = OptionsFromArgs(a, &options.options)) return ReportUsage(s, *e);
 
@@ -363,8 +464,20 @@ usage:
       server time, client end-to-end time and faces/second.
   blendseg help | version
 
-common flags: --server (default 127.0.0.1:50051), --timeout seconds per call
-(default 600), --lb load-balancing policy for multi-address targets.
+common flags of segment, info, health and bench:
+  --server HOST:PORT    gRPC target (default 127.0.0.1:50051); e.g.
+                        dns:///blendseg:50051 with --lb round_robin to spread
+                        calls over every address the name resolves to
+  --timeout S           deadline of each call in seconds (default 600)
+  --lb round_robin|pick_first   load-balancing policy (default pick_first)
+  --tls                 use TLS, verifying the server against the system roots
+  --tls-ca FILE         verify the server against this CA bundle (PEM)
+  --tls-cert FILE --tls-key FILE   client certificate and key (mutual TLS)
+  --tls-server-name NAME   expect this name in the server's certificate
+                        (e.g. when --server is an IP address)
+  --auth-token-file FILE   send 'authorization: Bearer <first line of FILE>';
+                        without it the token comes from $BLENDSEG_AUTH_TOKEN
+  Any --tls-* flag implies --tls.
 exit status: 0 ok, 1 request or file error ("error: CODE: message"), 2 usage error.
 )";
 }

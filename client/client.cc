@@ -25,6 +25,13 @@ void SetDeadline(grpc::ClientContext* context, std::chrono::milliseconds timeout
   context->set_deadline(std::chrono::system_clock::now() + timeout);
 }
 
+bool IsVisibleAscii(const std::string& text) {
+  for (const char c : text) {
+    if (c < 0x21 || c > 0x7e) return false;
+  }
+  return true;
+}
+
 const char* ServingStatusName(grpc::health::v1::HealthCheckResponse::ServingStatus status) {
   switch (status) {
     case grpc::health::v1::HealthCheckResponse::UNKNOWN: return "UNKNOWN";
@@ -146,12 +153,38 @@ absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const ConnectionOptions&
     return absl::InvalidArgumentError(
         absl::StrCat("max_message_bytes must be > 0, got ", options.max_message_bytes));
   }
+  const TlsOptions& tls = options.tls;
+  if (tls.cert_chain_pem.empty() != tls.private_key_pem.empty()) {
+    return absl::InvalidArgumentError(
+        "a client certificate needs its private key, and a key its certificate");
+  }
+  if (!tls.enabled && (!tls.root_certs_pem.empty() || !tls.cert_chain_pem.empty() ||
+                       !tls.server_name_override.empty())) {
+    return absl::InvalidArgumentError("TLS settings are given but TLS is off");
+  }
+  if (!options.auth_token.empty() && !IsVisibleAscii(options.auth_token)) {
+    return absl::InvalidArgumentError(
+        "the auth token has a space or a character outside visible ASCII");
+  }
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(options.max_message_bytes);
   args.SetMaxSendMessageSize(options.max_message_bytes);
   if (!options.lb_policy.empty()) args.SetLoadBalancingPolicyName(options.lb_policy);
+  std::shared_ptr<grpc::ChannelCredentials> credentials;
+  if (tls.enabled) {
+    grpc::SslCredentialsOptions ssl;
+    ssl.pem_root_certs = tls.root_certs_pem;  // empty = gRPC's default (system) roots
+    ssl.pem_cert_chain = tls.cert_chain_pem;
+    ssl.pem_private_key = tls.private_key_pem;
+    credentials = grpc::SslCredentials(ssl);
+    if (!tls.server_name_override.empty()) {
+      args.SetSslTargetNameOverride(tls.server_name_override);
+    }
+  } else {
+    credentials = grpc::InsecureChannelCredentials();
+  }
   std::shared_ptr<grpc::Channel> channel =
-      grpc::CreateCustomChannel(options.target, grpc::InsecureChannelCredentials(), args);
+      grpc::CreateCustomChannel(options.target, credentials, args);
   if (channel == nullptr) {
     return absl::InvalidArgumentError(
         absl::StrCat("cannot create a channel to ", options.target));
@@ -164,6 +197,15 @@ Client::Client(ConnectionOptions options, std::shared_ptr<grpc::Channel> channel
       channel_(std::move(channel)),
       stub_(v1::BlendSegService::NewStub(channel_)) {}
 
+void Client::AddCredentials(grpc::ClientContext* context) const {
+  // Plain metadata rather than grpc::AccessTokenCredentials: gRPC refuses
+  // call credentials on plaintext channels, and a server behind a
+  // TLS-terminating proxy still needs the token.
+  if (!options_.auth_token.empty()) {
+    context->AddMetadata("authorization", absl::StrCat("Bearer ", options_.auth_token));
+  }
+}
+
 absl::StatusOr<SegmentReply> Client::Segment(const v1::SegmentRequest& request,
                                              const ProgressHandler& on_progress) {
   grpc::ClientContext context;
@@ -175,6 +217,7 @@ absl::StatusOr<SegmentReply> Client::SegmentWithContext(grpc::ClientContext* con
                                                         const v1::SegmentRequest& request,
                                                         const ProgressHandler& on_progress) {
   if (!HasDeadline(*context)) SetDeadline(context, options_.timeout);
+  AddCredentials(context);
   const Clock::time_point start = Clock::now();
   std::unique_ptr<grpc::ClientReader<v1::SegmentResponse>> reader =
       stub_->Segment(context, request);
@@ -203,6 +246,7 @@ absl::StatusOr<SegmentReply> Client::SegmentWithContext(grpc::ClientContext* con
 absl::StatusOr<v1::GetServerInfoResponse> Client::GetServerInfo() {
   grpc::ClientContext context;
   SetDeadline(&context, options_.timeout);
+  AddCredentials(&context);
   v1::GetServerInfoResponse response;
   const grpc::Status status =
       stub_->GetServerInfo(&context, v1::GetServerInfoRequest(), &response);
@@ -215,6 +259,7 @@ absl::Status Client::CheckHealth(const std::string& service) {
       grpc::health::v1::Health::NewStub(channel_);
   grpc::ClientContext context;
   SetDeadline(&context, options_.timeout);
+  AddCredentials(&context);  // not needed by blendseg-server, maybe by a proxy in front
   grpc::health::v1::HealthCheckRequest request;
   request.set_service(service);
   grpc::health::v1::HealthCheckResponse response;

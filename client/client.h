@@ -15,6 +15,22 @@
 
 namespace blendseg::client {
 
+// TlsOptions are PEM contents, not paths (the CLI reads the files).
+struct TlsOptions {
+  // Use TLS. Without root_certs_pem the server is verified against the
+  // system's CA roots.
+  bool enabled = false;
+  // CA bundle that the server's certificate must chain to.
+  std::string root_certs_pem;
+  // Client certificate chain and private key, for servers that require
+  // mutual TLS; both or neither.
+  std::string cert_chain_pem;
+  std::string private_key_pem;
+  // Name to verify the server's certificate against instead of the
+  // target's host (e.g. when connecting by IP address).
+  std::string server_name_override;
+};
+
 struct ConnectionOptions {
   // gRPC target, e.g. "127.0.0.1:50051" or "dns:///blendseg:50051".
   std::string target = "127.0.0.1:50051";
@@ -24,6 +40,10 @@ struct ConnectionOptions {
   int max_message_bytes = 256 << 20;
   // Load-balancing policy ("" = gRPC default pick_first, or "round_robin").
   std::string lb_policy;
+  TlsOptions tls;
+  // Sent as "authorization: Bearer <token>" with every call; empty = none.
+  // Visible ASCII only.
+  std::string auth_token;
 };
 
 // SegmentReply is a whole Segment result, reassembled from its parts.
@@ -42,6 +62,8 @@ using ProgressHandler = std::function<void(const v1::Progress&)>;
 class Client {
  public:
   // Connect creates a channel (it does not wait for the server to be up).
+  // INVALID_ARGUMENT for inconsistent options (a client certificate without
+  // its key, TLS settings with TLS off, a token that metadata cannot carry).
   static absl::StatusOr<std::unique_ptr<Client>> Connect(const ConnectionOptions& options);
 
   // Segment sends `request`, calls `on_progress` for each progress event as
@@ -54,7 +76,8 @@ class Client {
 
   // SegmentWithContext is Segment with a caller-owned context, so that a
   // test or a signal handler can TryCancel() it from another thread. The
-  // context's deadline is the caller's to set.
+  // context's deadline is the caller's to set; the call's credentials are
+  // added to it here.
   absl::StatusOr<SegmentReply> SegmentWithContext(grpc::ClientContext* context,
                                                   const v1::SegmentRequest& request,
                                                   const ProgressHandler& on_progress = nullptr);
@@ -70,6 +93,9 @@ class Client {
 
  private:
   Client(ConnectionOptions options, std::shared_ptr<grpc::Channel> channel);
+  // AddCredentials attaches the bearer token, if any, to a call.
+  void AddCredentials(grpc::ClientContext* context) const;
+
   ConnectionOptions options_;
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<v1::BlendSegService::Stub> stub_;

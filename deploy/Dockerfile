@@ -37,9 +37,12 @@ RUN apt-get update \
       libc6 \
       libdraco7 \
       libfmt9 \
+      libcivetweb1 \
       libgcc-s1 \
       libgrpc++1.51 \
       libgrpc29 \
+      libprometheus-cpp-core1.0 \
+      libprometheus-cpp-pull1.0 \
       libprotobuf32 \
       libre2-9 \
       libspdlog1.10 \
@@ -54,7 +57,9 @@ RUN groupadd --system --gid 10001 blendseg \
 COPY --from=build /build/bin/blendseg-server /build/bin/blendseg /usr/local/bin/
 # Numeric, so that runtimes can verify runAsNonRoot without /etc/passwd.
 USER 10001:10001
-EXPOSE 50051
+# 50051: gRPC; 9090: Prometheus /metrics when started with --metrics-listen
+# 0.0.0.0:9090 (deploy/k8s does).
+EXPOSE 50051 9090
 HEALTHCHECK --interval=30s --timeout=5s --start-period=10s --retries=3 \
   CMD ["blendseg", "health", "--server", "127.0.0.1:50051", "--timeout", "3"]
 ENTRYPOINT ["blendseg-server", "--listen", "0.0.0.0:50051"]

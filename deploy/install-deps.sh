@@ -13,7 +13,9 @@ set -euo pipefail
 # Boost, GMP, MPFR), Eigen, Draco, spdlog (with fmt), TBB. Tests: GoogleTest
 # and gMock. grpc-proto provides /usr/share/grpc-proto/grpc/health/v1/
 # health.proto for the health client; python3-numpy runs the evaluator
-# (/work/shared/tools/eval).
+# (/work/shared/tools/eval). prometheus-cpp-dev serves the server's /metrics
+# endpoint; python3-yaml runs the Kubernetes manifest check
+# (deploy/check-k8s.sh).
 PACKAGES=(
   build-essential
   cmake
@@ -36,6 +38,8 @@ PACKAGES=(
   libmpfr-dev
   grpc-proto
   python3-numpy
+  prometheus-cpp-dev
+  python3-yaml
 )
 
 if [[ "${1:-}" == "--print" ]]; then

@@ -3,13 +3,20 @@
 # runs. Include paths are relative to the project root ("server/server.h").
 
 add_library(blendseg_server_lib STATIC
+  auth.cc
   convert.cc
   job_pool.cc
+  memory_guard.cc
+  metrics.cc
   service.cc
   server.cc)
 target_include_directories(blendseg_server_lib PUBLIC ${PROJECT_SOURCE_DIR})
+# Debian's prometheus-cpp-dev: prometheus-cpp::pull is the HTTP endpoint
+# (civetweb), ::core the metric types.
+find_package(prometheus-cpp CONFIG REQUIRED)
 target_link_libraries(blendseg_server_lib PUBLIC
   blendseg_lib blendseg_proto gRPC::grpc++ gRPC::grpc++_reflection spdlog::spdlog
+  prometheus-cpp::core prometheus-cpp::pull
   absl::status absl::statusor absl::strings Threads::Threads)
 set_source_files_properties(service.cc PROPERTIES
   COMPILE_DEFINITIONS BLENDSEG_VERSION="${PROJECT_VERSION}")

@@ -1,12 +1,22 @@
 // blendseg-server: the blendseg gRPC service.
 //
 // Usage: blendseg-server [--listen HOST:PORT] [--workers N] [--max-queue N]
-//          [--max-message-bytes N] [--max-faces N] [--shutdown-grace-ms N]
+//          [--max-message-bytes N] [--max-faces N] [--max-memory BYTES]
+//          [--shutdown-grace-ms N]
+//          [--max-connection-age-ms N [--max-connection-age-grace-ms N]]
+//          [--tls-cert FILE --tls-key FILE [--tls-client-ca FILE]]
+//          [--auth-token-file FILE] [--metrics-listen HOST:PORT]
 //          [--log-level LEVEL]
 // On start it prints "blendseg-server listening on HOST:PORT" to stdout (the
-// port actually bound, useful with port 0). Logs go to stderr. SIGTERM or
-// SIGINT shut it down gracefully (exit 0). Bad flags exit 2, a server that
-// cannot start exits 1.
+// port actually bound, useful with port 0), then, with --metrics-listen,
+// "blendseg-server metrics on HOST:PORT" (Prometheus text at /metrics).
+// Logs go to stderr. SIGTERM or SIGINT shut it down gracefully (exit 0).
+// Bad flags exit 2, a server that cannot start (including a credential file
+// it cannot read) exits 1.
+// Credential files are read here, once; the server opens no file after
+// that, and no request field names one. Without --max-memory the memory
+// budget is 80% of the cgroup memory limit (v2 memory.max or v1
+// memory.limit_in_bytes), or off when there is none.
 #include <pthread.h>
 #include <signal.h>
 
@@ -21,10 +31,16 @@
 #include <string_view>
 #include <system_error>
 #include <utility>
+#include <vector>
 
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/str_cat.h"
+#include "server/auth.h"
+#include "server/memory_guard.h"
 #include "server/server.h"
 
 namespace {
@@ -42,14 +58,50 @@ constexpr char kUsage[] =
     "  --max-queue N              jobs that may wait for a worker (default 16)\n"
     "  --max-message-bytes N      largest request/response message (default 268435456)\n"
     "  --max-faces N              largest mesh accepted, in faces (default 5000000)\n"
+    "  --max-memory BYTES         memory budget of the jobs: a request whose estimated\n"
+    "                             peak memory (~480 bytes/face + 4 MiB) does not fit\n"
+    "                             beside the queued and running jobs gets\n"
+    "                             RESOURCE_EXHAUSTED. Suffixes K, M, G, T (powers of\n"
+    "                             1024), e.g. 6G; 0 = no limit. Default: 80% of the\n"
+    "                             cgroup memory limit if there is one, else 0\n"
     "  --shutdown-grace-ms N      on SIGTERM/SIGINT, how long running jobs may finish\n"
     "                             before they are cancelled (default 10000)\n"
+    "  --max-connection-age-ms N  send clients a GOAWAY once a connection is N ms old\n"
+    "                             (+-10% jitter), so that they re-resolve and spread\n"
+    "                             over the backends that exist now; 0 = never (default 0)\n"
+    "  --max-connection-age-grace-ms N\n"
+    "                             after that GOAWAY, how long calls in flight may still\n"
+    "                             take before the connection is closed (default: as long\n"
+    "                             as they need)\n"
+    "\n"
+    "Security (files are read once, at start):\n"
+    "  --tls-cert FILE --tls-key FILE\n"
+    "                             serve TLS with this PEM certificate chain and key\n"
+    "                             (both or neither; default plaintext)\n"
+    "  --tls-client-ca FILE       mutual TLS: require a client certificate that chains\n"
+    "                             to this PEM CA bundle (needs --tls-cert/--tls-key)\n"
+    "  --auth-token-file FILE     accepted bearer tokens, one per line; every\n"
+    "                             blendseg.v1 call must send 'authorization: Bearer\n"
+    "                             <token>' (else UNAUTHENTICATED). grpc.health.v1 and\n"
+    "                             reflection stay open for probes and tools\n"
+    "\n"
+    "Observability:\n"
+    "  --metrics-listen HOST:PORT Prometheus metrics at http://HOST:PORT/metrics; port 0\n"
+    "                             picks a free port (default: no metrics endpoint)\n"
+    "\n"
+    "Other:\n"
     "  --log-level LEVEL          trace, debug, info, warn, error, critical or off\n"
     "                             (default info)\n"
     "  --help                     print this help and exit\n";
 
 struct Flags {
   blendseg::server::ServerConfig config;
+  bool max_memory_set = false;  // else derived from the cgroup limit
+  // Credential files, read by LoadCredentials after parsing.
+  std::string tls_cert_file;
+  std::string tls_key_file;
+  std::string tls_client_ca_file;
+  std::string auth_token_file;
   spdlog::level::level_enum log_level = spdlog::level::info;
   bool help = false;
 };
@@ -139,11 +191,42 @@ bool ParseFlags(int argc, char** argv, Flags* flags, std::string* error) {
       const auto v = ParseInt<uint64_t>(value, 1, 2147483647);
       if (!v) return bad_value("an integer in 1..2147483647");
       config.max_faces = *v;
+    } else if (name == "max-memory") {
+      if (!take_value()) return false;
+      const auto v = blendseg::server::ParseByteSize(value);
+      if (!v) return bad_value("a byte count such as 6442450944, 6G or 512M (0 = no limit)");
+      config.max_memory_bytes = *v;
+      flags->max_memory_set = true;
     } else if (name == "shutdown-grace-ms") {
       if (!take_value()) return false;
       const auto v = ParseInt<int64_t>(value, 0, 86'400'000);
       if (!v) return bad_value("an integer in 0..86400000");
       config.shutdown_grace = std::chrono::milliseconds(*v);
+    } else if (name == "metrics-listen") {
+      if (!take_value()) return false;
+      if (value.empty() || value.rfind(':') == std::string_view::npos) {
+        return bad_value("HOST:PORT");
+      }
+      config.metrics_listen = std::string(value);
+    } else if (name == "max-connection-age-ms") {
+      if (!take_value()) return false;
+      const auto v = ParseInt<int64_t>(value, 0, 2147483647);
+      if (!v) return bad_value("an integer in 0..2147483647");
+      config.max_connection_age = std::chrono::milliseconds(*v);
+    } else if (name == "max-connection-age-grace-ms") {
+      if (!take_value()) return false;
+      const auto v = ParseInt<int64_t>(value, 0, 2147483647);
+      if (!v) return bad_value("an integer in 0..2147483647");
+      config.max_connection_age_grace = std::chrono::milliseconds(*v);
+    } else if (name == "tls-cert" || name == "tls-key" || name == "tls-client-ca" ||
+               name == "auth-token-file") {
+      if (!take_value()) return false;
+      if (value.empty()) return bad_value("a FILE");
+      std::string* file = name == "tls-cert"        ? &flags->tls_cert_file
+                          : name == "tls-key"       ? &flags->tls_key_file
+                          : name == "tls-client-ca" ? &flags->tls_client_ca_file
+                                                    : &flags->auth_token_file;
+      *file = std::string(value);
     } else if (name == "log-level") {
       if (!take_value()) return false;
       const auto level = ParseLevel(value);
@@ -154,7 +237,47 @@ bool ParseFlags(int argc, char** argv, Flags* flags, std::string* error) {
       return false;
     }
   }
+  if (flags->tls_cert_file.empty() != flags->tls_key_file.empty()) {
+    *error = "--tls-cert and --tls-key go together";
+    return false;
+  }
+  if (!flags->tls_client_ca_file.empty() && flags->tls_cert_file.empty()) {
+    *error = "--tls-client-ca needs --tls-cert and --tls-key";
+    return false;
+  }
+  if (flags->config.max_connection_age_grace.has_value() &&
+      flags->config.max_connection_age.count() == 0) {
+    *error = "--max-connection-age-grace-ms needs --max-connection-age-ms";
+    return false;
+  }
   return true;
+}
+
+// LoadCredentials reads the files the security flags name into the config.
+absl::Status LoadCredentials(Flags* flags) {
+  using blendseg::server::ReadCredentialFile;
+  blendseg::server::TlsConfig& tls = flags->config.tls;
+  const std::pair<const std::string*, std::string*> pem_files[] = {
+      {&flags->tls_cert_file, &tls.cert_chain_pem},
+      {&flags->tls_key_file, &tls.private_key_pem},
+      {&flags->tls_client_ca_file, &tls.client_ca_pem}};
+  for (const auto& [path, pem] : pem_files) {
+    if (path->empty()) continue;
+    absl::StatusOr<std::string> content = ReadCredentialFile(*path);
+    if (!content.ok()) return content.status();
+    *pem = *std::move(content);
+  }
+  if (!flags->auth_token_file.empty()) {
+    absl::StatusOr<std::string> content = ReadCredentialFile(flags->auth_token_file);
+    if (!content.ok()) return content.status();
+    absl::StatusOr<std::vector<std::string>> tokens = blendseg::server::ParseTokens(*content);
+    if (!tokens.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(flags->auth_token_file, ": ", tokens.status().message()));
+    }
+    flags->config.auth_tokens = *std::move(tokens);
+  }
+  return absl::OkStatus();
 }
 
 }  // namespace
@@ -185,6 +308,20 @@ int main(int argc, char** argv) {
   spdlog::set_default_logger(spdlog::stderr_color_mt("blendseg-server"));
   spdlog::set_level(flags.log_level);
 
+  if (absl::Status status = LoadCredentials(&flags); !status.ok()) {
+    std::fprintf(stderr, "blendseg-server: %s\n", std::string(status.message()).c_str());
+    return 1;
+  }
+  if (!flags.max_memory_set) {
+    const std::optional<uint64_t> limit = blendseg::server::CgroupMemoryLimit();
+    flags.config.max_memory_bytes = blendseg::server::DefaultMemoryBudget(limit);
+    if (limit.has_value()) {
+      spdlog::info("memory budget {} = 80% of the cgroup memory limit {}",
+                   blendseg::server::FormatBytes(flags.config.max_memory_bytes),
+                   blendseg::server::FormatBytes(*limit));
+    }
+  }
+
   auto server = blendseg::server::BlendSegServer::Start(flags.config);
   if (!server.ok()) {
     spdlog::critical("cannot start: {}", server.status().ToString());
@@ -194,6 +331,11 @@ int main(int argc, char** argv) {
   const std::string& listen = flags.config.listen;
   const std::string host = listen.substr(0, listen.rfind(':'));
   std::printf("blendseg-server listening on %s:%d\n", host.c_str(), (*server)->port());
+  if (!flags.config.metrics_listen.empty()) {
+    const std::string& metrics = flags.config.metrics_listen;
+    std::printf("blendseg-server metrics on %s:%d\n", metrics.substr(0, metrics.rfind(':')).c_str(),
+                (*server)->metrics_port());
+  }
   std::fflush(stdout);
 
   int received = 0;

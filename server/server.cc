@@ -13,7 +13,10 @@
 #include <spdlog/spdlog.h>
 
 #include "absl/strings/str_cat.h"
+#include "server/auth.h"
 #include "server/job_pool.h"
+#include "server/memory_guard.h"
+#include "server/metrics.h"
 #include "server/service.h"
 
 namespace blendseg::server {
@@ -44,18 +47,67 @@ absl::Status ValidateConfig(const ServerConfig& config) {
     return absl::InvalidArgumentError(absl::StrCat("shutdown_grace must be >= 0 ms, got ",
                                                    config.shutdown_grace.count()));
   }
+  const TlsConfig& tls = config.tls;
+  if (tls.cert_chain_pem.empty() != tls.private_key_pem.empty()) {
+    return absl::InvalidArgumentError(
+        "TLS needs both a certificate chain and a private key, or neither");
+  }
+  if (!tls.client_ca_pem.empty() && !tls.enabled()) {
+    return absl::InvalidArgumentError(
+        "a client CA (mutual TLS) needs a server certificate and key as well");
+  }
+  for (size_t i = 0; i < config.auth_tokens.size(); ++i) {
+    if (!IsValidToken(config.auth_tokens[i])) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "auth token ", i + 1, " is empty or has a character outside visible ASCII"));
+    }
+  }
+  constexpr int64_t kMaxChannelArgMs = std::numeric_limits<int>::max();
+  if (config.max_connection_age.count() < 0 ||
+      config.max_connection_age.count() > kMaxChannelArgMs) {
+    return absl::InvalidArgumentError(absl::StrCat("max_connection_age must be in 0..",
+                                                   kMaxChannelArgMs, " ms, got ",
+                                                   config.max_connection_age.count()));
+  }
+  if (config.max_connection_age_grace.has_value() &&
+      (config.max_connection_age_grace->count() < 0 ||
+       config.max_connection_age_grace->count() > kMaxChannelArgMs)) {
+    return absl::InvalidArgumentError(absl::StrCat("max_connection_age_grace must be in 0..",
+                                                   kMaxChannelArgMs, " ms, got ",
+                                                   config.max_connection_age_grace->count()));
+  }
   return absl::OkStatus();
+}
+
+std::shared_ptr<grpc::ServerCredentials> ServerCredentialsFor(const TlsConfig& tls) {
+  if (!tls.enabled()) return grpc::InsecureServerCredentials();
+  grpc::SslServerCredentialsOptions options(
+      tls.client_ca_pem.empty() ? GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE
+                                : GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY);
+  options.pem_root_certs = tls.client_ca_pem;
+  options.pem_key_cert_pairs.push_back({tls.private_key_pem, tls.cert_chain_pem});
+  return grpc::SslServerCredentials(options);
+}
+
+const char* SecurityName(const ServerConfig& config) {
+  if (!config.tls.enabled()) return "plaintext";
+  return config.tls.client_ca_pem.empty() ? "TLS" : "mutual TLS";
 }
 
 }  // namespace
 
 struct BlendSegServer::Impl {
   ServerConfig config;
-  // Declaration order is destruction order reversed: the gRPC server goes
-  // first, then the service it calls, then the pool the service uses.
+  // Declaration order is destruction order reversed: the metrics endpoint
+  // goes first (its scrapes read the pool), then the gRPC server, the
+  // service it calls, the pool the service uses, and the metrics and memory
+  // guard they use.
+  std::unique_ptr<MemoryGuard> memory;
+  std::shared_ptr<ServerMetrics> metrics;
   std::unique_ptr<JobPool> pool;
   std::unique_ptr<BlendSegServiceImpl> service;
   std::unique_ptr<grpc::Server> server;
+  std::unique_ptr<MetricsEndpoint> metrics_endpoint;
   int port = 0;
 
   std::once_flag shutdown_once;
@@ -106,27 +158,66 @@ absl::StatusOr<std::unique_ptr<BlendSegServer>> BlendSegServer::Start(const Serv
       config.workers > 0 ? config.workers
                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
   impl->pool = std::make_unique<JobPool>(workers, config.max_queue);
-  impl->service = std::make_unique<BlendSegServiceImpl>(config, impl->pool.get(), std::move(runner));
+  JobPool* const pool = impl->pool.get();
+  impl->memory = std::make_unique<MemoryGuard>(config.max_memory_bytes);
+  MemoryGuard* const memory = impl->memory.get();
+  impl->metrics = std::make_shared<ServerMetrics>([pool, memory] {
+    ServerLoad load;
+    load.jobs_queued = pool->queued();
+    load.jobs_running = pool->running();
+    load.memory_reserved_bytes = memory->reserved();
+    load.memory_budget_bytes = memory->budget();
+    return load;
+  });
+  impl->service = std::make_unique<BlendSegServiceImpl>(config, pool, std::move(runner),
+                                                        impl->metrics.get(), memory);
+  if (!config.metrics_listen.empty()) {
+    absl::StatusOr<std::unique_ptr<MetricsEndpoint>> endpoint =
+        MetricsEndpoint::Start(config.metrics_listen, impl->metrics);
+    if (!endpoint.ok()) {
+      impl->pool->Shutdown();
+      return endpoint.status();
+    }
+    impl->metrics_endpoint = *std::move(endpoint);
+  }
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(config.listen, grpc::InsecureServerCredentials(), &impl->port);
+  builder.AddListeningPort(config.listen, ServerCredentialsFor(config.tls), &impl->port);
   builder.RegisterService(impl->service.get());
   builder.SetMaxReceiveMessageSize(static_cast<int>(config.max_message_bytes));
   builder.SetMaxSendMessageSize(static_cast<int>(config.max_message_bytes));
+  if (config.max_connection_age.count() > 0) {
+    builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_MS,
+                               static_cast<int>(config.max_connection_age.count()));
+    if (config.max_connection_age_grace.has_value()) {
+      builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_GRACE_MS,
+                                 static_cast<int>(config.max_connection_age_grace->count()));
+    }
+  }
   impl->server = builder.BuildAndStart();
   if (impl->server == nullptr || impl->port == 0) {
     if (impl->server != nullptr) impl->server->Shutdown();
     impl->pool->Shutdown();
-    return absl::UnavailableError(absl::StrCat("cannot listen on ", config.listen));
+    return absl::UnavailableError(absl::StrCat(
+        "cannot listen on ", config.listen,
+        config.tls.enabled()
+            ? ", or the TLS certificate and key are not a valid, matching PEM pair (see the log)"
+            : ""));
   }
   if (grpc::HealthCheckServiceInterface* health = impl->server->GetHealthCheckService()) {
     health->SetServingStatus("", true);
     health->SetServingStatus(v1::BlendSegService::service_full_name(), true);
   }
-  spdlog::info("blendseg-server {} listening on port {} ({} workers, queue {}, max {} faces)",
-               ServerVersion(), impl->port, workers, config.max_queue, config.max_faces);
+  spdlog::info(
+      "blendseg-server {} listening on port {} ({}, {}; {} workers, queue {}, max {} faces, "
+      "memory budget {})",
+      ServerVersion(), impl->port, SecurityName(config),
+      config.auth_tokens.empty() ? "no authentication"
+                                 : absl::StrCat(config.auth_tokens.size(), " bearer tokens"),
+      workers, config.max_queue, config.max_faces,
+      config.max_memory_bytes > 0 ? FormatBytes(config.max_memory_bytes) : std::string("off"));
   return std::unique_ptr<BlendSegServer>(new BlendSegServer(std::move(impl)));
 }
 
@@ -137,6 +228,10 @@ BlendSegServer::~BlendSegServer() {
 }
 
 int BlendSegServer::port() const { return impl_->port; }
+
+int BlendSegServer::metrics_port() const {
+  return impl_->metrics_endpoint != nullptr ? impl_->metrics_endpoint->port() : 0;
+}
 
 void BlendSegServer::Shutdown() {
   std::call_once(impl_->shutdown_once, [this] { impl_->DoShutdown(); });

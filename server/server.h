@@ -7,7 +7,9 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -17,6 +19,19 @@
 #include "pipeline/segment.h"
 
 namespace blendseg::server {
+
+// TlsConfig holds PEM contents, not paths: blendseg-server reads the files
+// its flags name once at start, and the server itself opens no file.
+struct TlsConfig {
+  // Server certificate chain and private key; both empty = plaintext.
+  std::string cert_chain_pem;
+  std::string private_key_pem;
+  // CA bundle for client certificates; non-empty = mutual TLS: every client
+  // must present a certificate that chains to it (needs cert and key).
+  std::string client_ca_pem;
+
+  bool enabled() const { return !cert_chain_pem.empty() || !private_key_pem.empty(); }
+};
 
 struct ServerConfig {
   // HOST:PORT to listen on; port 0 picks a free port (see
@@ -33,6 +48,30 @@ struct ServerConfig {
   uint64_t max_faces = 5'000'000;
   // On Shutdown, how long in-flight jobs may run before they are cancelled.
   std::chrono::milliseconds shutdown_grace{10'000};
+
+  TlsConfig tls;
+  // Accepted bearer tokens; empty = no authentication. When set, every
+  // blendseg.v1 call must send "authorization: Bearer <token>"
+  // (UNAUTHENTICATED otherwise); grpc.health.v1 and reflection stay open.
+  std::vector<std::string> auth_tokens;
+
+  // Connections older than this get a GOAWAY, so that clients re-resolve
+  // and spread over the backends that exist now; 0 = no limit. gRPC adds
+  // +-10% jitter.
+  std::chrono::milliseconds max_connection_age{0};
+  // After that GOAWAY, how long calls in flight may take before the
+  // connection is closed under them; nullopt = as long as they need.
+  std::optional<std::chrono::milliseconds> max_connection_age_grace;
+
+  // Memory budget of the Segment jobs, in bytes: a job whose estimated peak
+  // memory (server/memory_guard.h) does not fit beside the queued and
+  // running jobs is refused with RESOURCE_EXHAUSTED. 0 = no limit.
+  // (blendseg-server defaults it from the cgroup memory limit.)
+  uint64_t max_memory_bytes = 0;
+
+  // HOST:PORT of the Prometheus endpoint (http://HOST:PORT/metrics); empty
+  // = none. Port 0 picks a free port (see BlendSegServer::metrics_port()).
+  std::string metrics_listen;
 };
 
 // SegmentRunner runs the pipeline for one job on a worker thread. The default
@@ -44,14 +83,17 @@ using SegmentRunner = std::function<absl::StatusOr<SegmentResult>(
 
 class BlendSegServer {
  public:
-  // Start builds and starts the server (health SERVING, reflection on).
-  // INVALID_ARGUMENT for a bad config, UNAVAILABLE if it cannot bind.
+  // Start builds and starts the server (health SERVING, reflection on) and
+  // its metrics endpoint, if configured. INVALID_ARGUMENT for a bad config,
+  // UNAVAILABLE if it cannot bind either address.
   static absl::StatusOr<std::unique_ptr<BlendSegServer>> Start(const ServerConfig& config,
                                                               SegmentRunner runner = nullptr);
   ~BlendSegServer();  // Shutdown() if still running
 
   // The port actually bound (useful with port 0).
   int port() const;
+  // The metrics endpoint's port; 0 without config.metrics_listen.
+  int metrics_port() const;
 
   // Shutdown stops taking work (new calls get UNAVAILABLE), sets health to
   // NOT_SERVING, lets in-flight jobs finish within config.shutdown_grace,

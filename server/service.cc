@@ -93,6 +93,7 @@ const char* ServerVersion() { return BLENDSEG_VERSION; }
 // is cleared in OnDone and every path that would call into the reactor
 // checks it under `mu`.
 struct SegmentCall {
+  BlendSegServiceImpl* service = nullptr;  // outlives every call and job
   std::mutex mu;
   class SegmentReactor* reactor = nullptr;  // null once OnDone ran
   std::deque<v1::SegmentResponse> pending;  // waiting to be written
@@ -105,6 +106,9 @@ struct SegmentCall {
 
   CancelToken cancel;
   Clock::time_point deadline = Clock::time_point::max();
+  // The job's share of the memory budget, from before it is queued until
+  // Complete(); only the thread that owns the job touches it.
+  MemoryGuard::Reservation memory;
 
   // For the request log line.
   uint64_t id = 0;
@@ -148,6 +152,7 @@ class SegmentReactor final : public grpc::ServerWriteReactor<v1::SegmentResponse
 SegmentReactor::SegmentReactor(BlendSegServiceImpl* service, grpc::CallbackServerContext* context,
                                const v1::SegmentRequest* request)
     : call_(std::make_shared<SegmentCall>()) {
+  call_->service = service;
   call_->reactor = this;
   call_->id = service->NextRequestId();
   call_->peer = context->peer();
@@ -164,20 +169,43 @@ SegmentReactor::SegmentReactor(BlendSegServiceImpl* service, grpc::CallbackServe
 
   MeshLimits limits;
   limits.max_faces = service->config_.max_faces;
-  absl::Status status;
   absl::StatusOr<SegmentOptions> options = absl::UnknownError("unset");
   ResultContent content;
-  if (!service->accepting_.load()) {
+  // The token first: an unauthenticated caller learns nothing else.
+  absl::Status status = service->Authorize(*context);
+  if (status.ok() && !service->accepting_.load()) {
     status = absl::UnavailableError("server is shutting down");
-  } else if (!request->has_mesh()) {
+  }
+  if (status.ok() && !request->has_mesh()) {
     status = absl::InvalidArgumentError("request has no mesh: set mesh.draco or mesh.raw");
-  } else {
+  }
+  if (status.ok()) {
     status = CheckMeshRequest(request->mesh(), limits);
-    if (status.ok()) {
-      options = OptionsFromProto(request->options());
-      status = options.status();
+    // A Draco mesh's face count is only known once it is decoded (on the
+    // worker, which refuses it there with the same message).
+    if (!status.ok() && request->mesh().has_raw() &&
+        static_cast<uint64_t>(request->mesh().raw().indices_size()) / 3 > limits.max_faces) {
+      service->metrics_->RecordRejection(Rejection::kTooLarge);
     }
+  }
+  if (status.ok()) {
+    options = OptionsFromProto(request->options());
+    status = options.status();
     content = ContentFromProto(request->content());
+  }
+  if (status.ok()) {
+    // A Draco mesh reserves the base estimate now and the rest once it is
+    // decoded (RunJob).
+    const uint64_t faces = request->mesh().has_raw()
+                               ? static_cast<uint64_t>(request->mesh().raw().indices_size()) / 3
+                               : 0;
+    absl::StatusOr<MemoryGuard::Reservation> memory = service->memory_->Reserve(faces);
+    if (memory.ok()) {
+      call_->memory = *std::move(memory);
+    } else {
+      status = memory.status();
+      service->metrics_->RecordRejection(Rejection::kMemory);
+    }
   }
 
   if (status.ok()) {
@@ -207,6 +235,9 @@ SegmentReactor::SegmentReactor(BlendSegServiceImpl* service, grpc::CallbackServe
     status = service->pool_->Submit(std::move(job));
     if (status.code() == absl::StatusCode::kUnavailable) {
       status = absl::UnavailableError("server is shutting down");
+    }
+    if (status.code() == absl::StatusCode::kResourceExhausted) {
+      service->metrics_->RecordRejection(Rejection::kQueueFull);
     }
     if (status.ok()) return;
   }
@@ -240,12 +271,24 @@ void SegmentReactor::Post(const std::shared_ptr<SegmentCall>& call, v1::SegmentR
 
 grpc::Status SegmentReactor::FinishLocked(SegmentCall& call) {
   call.finish_started = true;
-  LogRequest(call.id, "Segment", call.peer, call.final_status, call.faces, MsSince(call.received),
-             call.timings);
+  call.service->RecordFinished(call.id, "Segment", call.peer, call.final_status, call.faces,
+                               MsSince(call.received), call.timings);
   return ToGrpcStatus(call.final_status);
 }
 
 void SegmentReactor::Complete(const std::shared_ptr<SegmentCall>& call, absl::Status status) {
+  // The job has ended, however it ended: its memory is free for others.
+  call->memory.Release();
+  // gRPC cancels a call whose deadline passed (OnCancel) as it cancels one
+  // the client gave up; the log and the metrics should tell them apart. The
+  // slack covers the microseconds between gRPC's deadline and our
+  // steady-clock copy of it.
+  constexpr auto kDeadlineSlack = std::chrono::milliseconds(5);
+  if (status.code() == absl::StatusCode::kCancelled &&
+      Clock::now() + kDeadlineSlack >= call->deadline) {
+    status =
+        absl::DeadlineExceededError(absl::StrCat("deadline exceeded (", status.message(), ")"));
+  }
   SegmentReactor* reactor = nullptr;
   grpc::Status grpc_status;
   {
@@ -332,6 +375,13 @@ absl::Status SegmentReactor::RunJob(BlendSegServiceImpl* service,
                                    " vertices"));
   record_timings();
   BLENDSEG_RETURN_IF_ERROR(context.Check(Stage::kDecode));
+  if (request.mesh().has_draco()) {
+    // Now that the face count is known, before the pipeline allocates.
+    if (absl::Status s = call->memory.Resize(mesh->num_faces()); !s.ok()) {
+      service->metrics_->RecordRejection(Rejection::kMemory);
+      return s;
+    }
+  }
 
   absl::StatusOr<SegmentResult> result =
       service->runner_(*mesh, options, OutputsFor(content), limits, context);
@@ -356,13 +406,33 @@ absl::Status SegmentReactor::RunJob(BlendSegServiceImpl* service,
 }
 
 BlendSegServiceImpl::BlendSegServiceImpl(const ServerConfig& config, JobPool* pool,
-                                         SegmentRunner runner)
+                                         SegmentRunner runner, ServerMetrics* metrics,
+                                         MemoryGuard* memory)
     : config_(config),
+      authenticator_(config.auth_tokens.empty()
+                         ? std::nullopt
+                         : std::make_optional<TokenAuthenticator>(config.auth_tokens)),
       pool_(pool),
       runner_(std::move(runner)),
+      metrics_(metrics),
+      memory_(memory),
       max_part_bytes_(static_cast<size_t>(
           std::min<int64_t>(static_cast<int64_t>(kDefaultMaxPartBytes),
                             config.max_message_bytes - kResponseEnvelopeBytes))) {}
+
+void BlendSegServiceImpl::RecordFinished(uint64_t id, const char* rpc, const std::string& peer,
+                                         const absl::Status& status, uint64_t faces, double ms,
+                                         const std::vector<StageTiming>& timings) {
+  LogRequest(id, rpc, peer, status, faces, ms, timings);
+  metrics_->RecordRequest(rpc, status.code(), ms / 1000.0);
+  metrics_->RecordStages(timings);
+  if (status.ok()) metrics_->RecordFacesProcessed(faces);
+}
+
+absl::Status BlendSegServiceImpl::Authorize(const grpc::CallbackServerContext& context) const {
+  if (!authenticator_.has_value()) return absl::OkStatus();
+  return authenticator_->Check(context.client_metadata());
+}
 
 grpc::ServerWriteReactor<v1::SegmentResponse>* BlendSegServiceImpl::Segment(
     grpc::CallbackServerContext* context, const v1::SegmentRequest* request) {
@@ -371,8 +441,9 @@ grpc::ServerWriteReactor<v1::SegmentResponse>* BlendSegServiceImpl::Segment(
 
 grpc::ServerWriteReactor<v1::EditResponse>* BlendSegServiceImpl::Edit(
     grpc::CallbackServerContext* context, const v1::EditRequest* /*request*/) {
-  const absl::Status status = absl::UnimplementedError("editing is not implemented yet");
-  LogRequest(NextRequestId(), "Edit", context->peer(), status, 0, 0.0, {});
+  absl::Status status = Authorize(*context);
+  if (status.ok()) status = absl::UnimplementedError("editing is not implemented yet");
+  RecordFinished(NextRequestId(), "Edit", context->peer(), status, 0, 0.0, {});
   return new FinishOnlyReactor<v1::EditResponse>(ToGrpcStatus(status));
 }
 
@@ -380,6 +451,13 @@ grpc::ServerUnaryReactor* BlendSegServiceImpl::GetServerInfo(
     grpc::CallbackServerContext* context, const v1::GetServerInfoRequest* /*request*/,
     v1::GetServerInfoResponse* response) {
   const Clock::time_point start = Clock::now();
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  if (absl::Status status = Authorize(*context); !status.ok()) {
+    RecordFinished(NextRequestId(), "GetServerInfo", context->peer(), status, 0, MsSince(start),
+                   {});
+    reactor->Finish(ToGrpcStatus(status));
+    return reactor;
+  }
   response->set_version(ServerVersion());
   v1::ServerLimits* limits = response->mutable_limits();
   limits->set_max_message_bytes(static_cast<uint64_t>(config_.max_message_bytes));
@@ -388,9 +466,8 @@ grpc::ServerUnaryReactor* BlendSegServiceImpl::GetServerInfo(
   limits->set_max_queue(static_cast<uint32_t>(pool_->max_queue()));
   *response->mutable_default_options() = OptionsToProto(SegmentOptions{});
   for (Stage stage : kSegmentStages) response->add_stages(StageToProto(stage));
-  LogRequest(NextRequestId(), "GetServerInfo", context->peer(), absl::OkStatus(), 0,
-             MsSince(start), {});
-  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  RecordFinished(NextRequestId(), "GetServerInfo", context->peer(), absl::OkStatus(), 0,
+                 MsSince(start), {});
   reactor->Finish(grpc::Status::OK);
   return reactor;
 }

@@ -8,11 +8,18 @@
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
 
 #include <grpcpp/grpcpp.h>
 
+#include "absl/status/status.h"
 #include "blendseg/v1/blendseg.grpc.pb.h"
+#include "server/auth.h"
 #include "server/job_pool.h"
+#include "server/memory_guard.h"
+#include "server/metrics.h"
 #include "server/server.h"
 
 namespace blendseg::server {
@@ -25,13 +32,23 @@ class BlendSegServiceImpl final : public v1::BlendSegService::CallbackService {
   // `pool` must outlive the service and be shut down before it is
   // destroyed; `runner` must be callable (BlendSegServer passes
   // blendseg::RunSegmentation by default). `config` supplies the limits.
-  BlendSegServiceImpl(const ServerConfig& config, JobPool* pool, SegmentRunner runner);
+  // `metrics` and `memory` (not null) must outlive the service.
+  BlendSegServiceImpl(const ServerConfig& config, JobPool* pool, SegmentRunner runner,
+                      ServerMetrics* metrics, MemoryGuard* memory);
+
+  // Every RPC first checks the bearer token when config.auth_tokens is set
+  // (UNAUTHENTICATED). The check is here rather than in an
+  // AuthMetadataProcessor because a processor only runs on TLS ports (a
+  // plaintext server behind a TLS-terminating proxy would silently accept
+  // anything) and cannot tell blendseg.v1 from grpc.health.v1, which must
+  // stay open for probes.
 
   // Segment checks the request (mesh present, raw lengths, face limit,
-  // options), queues a job and streams Progress events and the result parts.
-  // Codes: INVALID_ARGUMENT, RESOURCE_EXHAUSTED (queue full), UNAVAILABLE
-  // (shutting down), CANCELLED / DEADLINE_EXCEEDED, INTERNAL for a pipeline
-  // failure.
+  // options, memory estimate), queues a job and streams Progress events and
+  // the result parts. Codes: UNAUTHENTICATED, INVALID_ARGUMENT,
+  // RESOURCE_EXHAUSTED (queue full, or the memory estimate does not fit the
+  // budget), UNAVAILABLE (shutting down), CANCELLED / DEADLINE_EXCEEDED,
+  // INTERNAL for a pipeline failure.
   grpc::ServerWriteReactor<v1::SegmentResponse>* Segment(
       grpc::CallbackServerContext* context, const v1::SegmentRequest* request) override;
 
@@ -55,9 +72,21 @@ class BlendSegServiceImpl final : public v1::BlendSegService::CallbackService {
  private:
   friend class SegmentReactor;
 
+  // Authorize checks the call's bearer token (OK when auth is off).
+  absl::Status Authorize(const grpc::CallbackServerContext& context) const;
+
+  // RecordFinished writes the request's log line and records its metrics
+  // (`faces` count as processed when the call succeeded).
+  void RecordFinished(uint64_t id, const char* rpc, const std::string& peer,
+                      const absl::Status& status, uint64_t faces, double ms,
+                      const std::vector<StageTiming>& timings);
+
   const ServerConfig config_;
+  const std::optional<TokenAuthenticator> authenticator_;
   JobPool* const pool_;
   const SegmentRunner runner_;
+  ServerMetrics* const metrics_;
+  MemoryGuard* const memory_;
   const size_t max_part_bytes_;
   std::atomic<bool> accepting_{true};
   std::atomic<uint64_t> next_request_id_{1};

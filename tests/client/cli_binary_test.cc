@@ -15,6 +15,7 @@
 #include "client/json_value.h"
 #include "mesh/mesh_io.h"
 #include "server/server.h"
+#include "server/test_certs.h"
 #include "shapes/shapes.h"
 #include "testing/status_matchers.h"
 
@@ -71,9 +72,14 @@ class CliBinaryTest : public ::testing::Test {
   std::string Path(const std::string& name) const { return (dir_ / name).string(); }
   std::string Target() const { return absl::StrCat("127.0.0.1:", server_->port()); }
 
-  // Runs the binary with `args` (stdout and stderr captured to files).
-  CliResult Blendseg(const std::vector<std::string>& args) const {
-    std::string cmd = Quote(BLENDSEG_CLI_PATH);
+  // Runs the binary with `args` (stdout and stderr captured to files) and
+  // BLENDSEG_AUTH_TOKEN set to `auth_token_env` (unset when empty).
+  CliResult Blendseg(const std::vector<std::string>& args,
+                     const std::string& auth_token_env = "") const {
+    std::string cmd = auth_token_env.empty()
+                          ? std::string("env -u BLENDSEG_AUTH_TOKEN ")
+                          : absl::StrCat("env BLENDSEG_AUTH_TOKEN=", Quote(auth_token_env), " ");
+    cmd += Quote(BLENDSEG_CLI_PATH);
     for (const std::string& a : args) cmd += " " + Quote(a);
     const std::string out = Path("stdout.txt"), err = Path("stderr.txt");
     cmd += " >" + Quote(out) + " 2>" + Quote(err) + " </dev/null";
@@ -90,6 +96,58 @@ class CliBinaryTest : public ::testing::Test {
 };
 
 server::BlendSegServer* CliBinaryTest::server_ = nullptr;
+
+// CliSecureTest runs the binary against a server with mutual TLS and a
+// bearer token (throwaway PKI from tests/server/test_certs.h).
+class CliSecureTest : public CliBinaryTest {
+ protected:
+  static constexpr char kToken[] = "cli-test-token";
+
+  static void SetUpTestSuite() {
+    absl::StatusOr<testing::TestPki> pki = testing::MakeTestPki("cli_binary_test");
+    ASSERT_THAT(pki, IsOk());
+    pki_ = new testing::TestPki(*std::move(pki));
+    token_file_ = new std::string((pki_->dir / "token").string());
+    std::ofstream(*token_file_) << "\n  " << kToken << "  \n";
+    server::ServerConfig config;
+    config.listen = "127.0.0.1:0";
+    config.workers = 1;
+    config.tls.cert_chain_pem = pki_->server.cert_pem;
+    config.tls.private_key_pem = pki_->server.key_pem;
+    config.tls.client_ca_pem = pki_->ca.cert_pem;
+    config.auth_tokens = {kToken};
+    absl::StatusOr<std::unique_ptr<server::BlendSegServer>> s =
+        server::BlendSegServer::Start(config);
+    ASSERT_THAT(s, IsOk());
+    server_ = s->release();
+  }
+  static void TearDownTestSuite() {
+    CliBinaryTest::TearDownTestSuite();
+    if (pki_ != nullptr) std::filesystem::remove_all(pki_->dir);
+    delete pki_;
+    pki_ = nullptr;
+    delete token_file_;
+    token_file_ = nullptr;
+  }
+
+  // The TLS flags of a client that trusts the test CA and presents the
+  // test client certificate.
+  static std::vector<std::string> TlsFlags() {
+    return {"--tls-ca",   pki_->ca.cert_file,     "--tls-cert",        pki_->client.cert_file,
+            "--tls-key",  pki_->client.key_file,  "--tls-server-name", testing::kTestServerName};
+  }
+  static std::vector<std::string> With(std::vector<std::string> a,
+                                       const std::vector<std::string>& b) {
+    a.insert(a.end(), b.begin(), b.end());
+    return a;
+  }
+
+  static testing::TestPki* pki_;
+  static std::string* token_file_;
+};
+
+testing::TestPki* CliSecureTest::pki_ = nullptr;
+std::string* CliSecureTest::token_file_ = nullptr;
 
 Mesh SmallRoundedBox() {
   RoundedBoxSpec spec;
@@ -158,6 +216,73 @@ TEST_F(CliBinaryTest, HealthAndInfoExitZero) {
   r = Blendseg({"info", "--server", Target()});
   EXPECT_EQ(r.code, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("curvature.neighbourhood_radius = "));
+}
+
+TEST_F(CliBinaryTest, RoundRobinOverADnsTargetReachesTheServer) {
+  const std::string target = absl::StrCat("dns:///localhost:", server_->port());
+  CliResult r = Blendseg({"health", "--server", target, "--lb", "round_robin"});
+  EXPECT_EQ(r.code, 0) << r.err;
+  r = Blendseg({"info", "--server", target, "--lb", "round_robin"});
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("version   "));
+}
+
+TEST_F(CliBinaryTest, TlsAgainstAPlaintextServerFailsUnavailable) {
+  const CliResult r = Blendseg({"info", "--server", Target(), "--tls", "--timeout", "5"});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_THAT(r.err, HasSubstr("error: UNAVAILABLE: "));
+}
+
+TEST_F(CliSecureTest, SegmentOverMutualTlsWithATokenFile) {
+  ASSERT_THAT(WriteMeshFile(Path("part.ply"), SmallRoundedBox()), IsOk());
+  const CliResult r =
+      Blendseg(With({"segment", Path("part.ply"), "--server", Target(), "--out", Path("out"),
+                     "--auth-token-file", *token_file_},
+                    TlsFlags()));
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(std::filesystem::exists(Path("out/result.json")));
+}
+
+TEST_F(CliSecureTest, TokenFromTheEnvironment) {
+  CliResult r = Blendseg(With({"info", "--server", Target()}, TlsFlags()), kToken);
+  EXPECT_EQ(r.code, 0) << r.err;
+  r = Blendseg(With({"info", "--server", Target()}, TlsFlags()), "not-the-token");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_THAT(r.err, HasSubstr("error: UNAUTHENTICATED: the bearer token is not accepted"));
+}
+
+TEST_F(CliSecureTest, WithoutATokenCallsAreUnauthenticatedButHealthServes) {
+  CliResult r = Blendseg(With({"info", "--server", Target()}, TlsFlags()));
+  EXPECT_EQ(r.code, 1);
+  EXPECT_THAT(r.err, HasSubstr("error: UNAUTHENTICATED: missing credentials"));
+  r = Blendseg(With({"health", "--server", Target()}, TlsFlags()));
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("SERVING"));
+}
+
+TEST_F(CliSecureTest, WithoutAClientCertificateTheHandshakeFails) {
+  const CliResult r =
+      Blendseg({"health", "--server", Target(), "--tls-ca", pki_->ca.cert_file,
+                "--tls-server-name", testing::kTestServerName, "--timeout", "5"});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_THAT(r.out, HasSubstr("NOT SERVING (UNAVAILABLE"));
+}
+
+TEST_F(CliSecureTest, BadSecurityFlagsExitTwoAndUnreadableFilesExitOne) {
+  CliResult r = Blendseg({"info", "--server", Target(), "--tls-cert", pki_->client.cert_file});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_THAT(r.err, HasSubstr("--tls-cert and --tls-key go together"));
+  const std::string missing = Path("missing-ca.pem");
+  r = Blendseg({"info", "--server", Target(), "--tls-ca", missing});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_THAT(r.err, HasSubstr(absl::StrCat("error: NOT_FOUND: --tls-ca: cannot open ", missing)));
+  {
+    std::ofstream(Path("blank-token")) << "\n \n";
+  }
+  r = Blendseg(With({"info", "--server", Target(), "--auth-token-file", Path("blank-token")},
+                    TlsFlags()));
+  EXPECT_EQ(r.code, 1);
+  EXPECT_THAT(r.err, HasSubstr("holds no token"));
 }
 
 TEST_F(CliBinaryTest, SampleWritesTheRoundedBoxWithTrueLabels) {

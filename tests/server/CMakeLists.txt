@@ -19,3 +19,35 @@ blendseg_add_test(service_test
   SOURCES service_test.cc
   LIBS blendseg_server_lib blendseg_client_core
   LABELS server integration)
+
+# Unit + loopback: token files, TLS, mutual TLS and bearer tokens (a
+# throwaway PKI made with the openssl command line, test_certs.h).
+blendseg_add_test(security_test
+  SOURCES security_test.cc
+  LIBS blendseg_server_lib blendseg_client_core
+  LABELS server integration)
+
+# Loopback: connection age (GOAWAY, grace) and client-side round_robin over
+# two servers.
+blendseg_add_test(connection_test
+  SOURCES connection_test.cc
+  LIBS blendseg_server_lib blendseg_client_core
+  LABELS server integration)
+
+# Loopback HTTP: the Prometheus endpoint scraped after real calls.
+blendseg_add_test(metrics_test
+  SOURCES metrics_test.cc
+  LIBS blendseg_server_lib blendseg_client_core
+  LABELS server integration)
+
+# Unit + loopback: the memory estimate, --max-memory sizes, the cgroup
+# limit on a fake tree, reservations, and admission with a tiny budget.
+blendseg_add_test(memory_guard_test
+  SOURCES memory_guard_test.cc
+  LIBS blendseg_server_lib blendseg_client_core
+  LABELS server integration)
+
+# Not a test: measure_memory.sh --raw sends meshes with it. Built on demand
+# (cmake --build DIR --target raw_segment_tool).
+add_executable(raw_segment_tool EXCLUDE_FROM_ALL raw_segment_tool.cc)
+target_link_libraries(raw_segment_tool PRIVATE blendseg_client_core blendseg_lib)
