@@ -46,16 +46,25 @@ struct Superfacets {
 
 // BuildSuperfacets clusters the faces. Seeds: the first seed of every
 // connected stage-1 region is its lowest-index face; further seeds are
-// placed one at a time at the face farthest (geodesically, within its own
-// region) from all seeds, until round(#F / lambda) seeds (at least one per
-// region). Iterations: each superfacet's centre is its face nearest to the
-// area-weighted mean of its centroids; faces are reassigned to the nearest
-// centre by multi-source Dijkstra with the eq. 4 weight
+// placed one at a time at the face farthest (geodesically along centroid
+// paths, within its own region) from all seeds, ties to the lower face
+// index, until round(#F / lambda) seeds (at least one per region); seeds
+// number the superfacets in that order. Iterations: each superfacet's centre
+// is its face nearest to the area-weighted mean of its centroids (ties: the
+// lower face index); faces are reassigned to the nearest centre by
+// multi-source Dijkstra with the eq. 4 weight
 //   w(f, g) = (geo + alpha * ang * mean_edge) / d + eps1(f, g),
 // geo = centroid distance, ang = 1 - cos(angle between normals), d = part
-// diameter. Every superfacet is edge-connected. Deterministic and
-// independent of pose and scale. Errors: INVALID_ARGUMENT for options out of
-// range, CANCELLED / DEADLINE_EXCEEDED from the context (checked during
+// diameter; a face at equal distance from several centres takes the
+// superfacet of its neighbour on a shortest path that comes first in
+// (distance, face index) order. Lengths are rounded to multiples of 2^-32 d
+// (weights to at least one; a coarser power of two only if the arcs' total
+// length reaches 2^19 d), so that path sums are exact. Every superfacet
+// is edge-connected. Deterministic (the same for any thread count) and
+// independent of pose and scale. Cost: seeding about #F ln(#F / lambda)
+// Dijkstra steps, in parallel over regions; an iteration regrows only the
+// superfacets whose centre moved. Errors: INVALID_ARGUMENT for options out
+// of range, CANCELLED / DEADLINE_EXCEEDED from the context (checked during
 // seeding and at every iteration).
 absl::StatusOr<Superfacets> BuildSuperfacets(const Mesh& mesh, const FaceGraph& graph,
                                              const std::vector<InitialClass>& face_class,
