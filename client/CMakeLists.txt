@@ -15,7 +15,8 @@ add_library(blendseg_client_lib STATIC
   progress.cc
   result_json.cc
   segment_command.cc
-  segmentation_ply.cc)
+  segmentation_ply.cc
+  trajectories_ply.cc)
 target_include_directories(blendseg_client_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(blendseg_client_lib PRIVATE BLENDSEG_VERSION="${PROJECT_VERSION}")
 target_link_libraries(blendseg_client_lib PUBLIC

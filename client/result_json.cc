@@ -27,6 +27,52 @@ std::string EnumKey(const google::protobuf::EnumDescriptor* descriptor, int numb
 
 void WriteVec3(JsonWriter& w, const v1::Vec3& v) { w.Vec3(v.x(), v.y(), v.z()); }
 
+// "offset" for BLEND_FIT_START_OFFSET, etc.
+std::string BlendStartName(v1::BlendFitStart start) {
+  return EnumKey(v1::BlendFitStart_descriptor(), start, "BLEND_FIT_START_", "start_");
+}
+
+// [[t, r], ...] as result-schema.md gives radius_profile.
+void WriteRadiusProfile(JsonWriter& w,
+                        const google::protobuf::RepeatedPtrField<v1::RadiusSample>& profile) {
+  w.BeginArray();
+  for (const v1::RadiusSample& sample : profile) {
+    w.BeginArray();
+    w.Double(sample.t());
+    w.Double(sample.radius());
+    w.EndArray();
+  }
+  w.EndArray();
+}
+
+// {"points": [...], "closed": bool, "bspline": {...}}; bspline only when fitted.
+void WriteTrajectory(JsonWriter& w, const v1::Trajectory& trajectory) {
+  w.BeginObject();
+  w.Key("points");
+  w.BeginArray();
+  for (const v1::Vec3& p : trajectory.points()) WriteVec3(w, p);
+  w.EndArray();
+  w.Key("closed");
+  w.Bool(trajectory.closed());
+  if (trajectory.has_bspline() && trajectory.bspline().control_points_size() > 0) {
+    const v1::BSpline& s = trajectory.bspline();
+    w.Key("bspline");
+    w.BeginObject();
+    w.Key("degree");
+    w.Uint(s.degree());
+    w.Key("knots");
+    w.BeginArray();
+    for (const double k : s.knots()) w.Double(k);
+    w.EndArray();
+    w.Key("control_points");
+    w.BeginArray();
+    for (const v1::Vec3& p : s.control_points()) WriteVec3(w, p);
+    w.EndArray();
+    w.EndObject();
+  }
+  w.EndObject();
+}
+
 void WriteParams(JsonWriter& w, const v1::Patch& patch) {
   switch (patch.params_case()) {
     case v1::Patch::kPlane:
@@ -90,44 +136,47 @@ void WriteParams(JsonWriter& w, const v1::Patch& patch) {
       w.Double(b.radius());
       if (b.radius_profile_size() > 0) {
         w.Key("radius_profile");
-        w.BeginArray();
-        for (const v1::RadiusSample& s : b.radius_profile()) {
-          w.BeginArray();
-          w.Double(s.t());
-          w.Double(s.radius());
-          w.EndArray();
-        }
-        w.EndArray();
+        WriteRadiusProfile(w, b.radius_profile());
       }
       w.Key("trajectory");
-      w.BeginObject();
-      w.Key("points");
-      w.BeginArray();
-      for (const v1::Vec3& p : b.trajectory().points()) WriteVec3(w, p);
-      w.EndArray();
-      w.Key("closed");
-      w.Bool(b.trajectory().closed());
-      if (b.trajectory().has_bspline() && b.trajectory().bspline().control_points_size() > 0) {
-        const v1::BSpline& s = b.trajectory().bspline();
-        w.Key("bspline");
-        w.BeginObject();
-        w.Key("degree");
-        w.Uint(s.degree());
-        w.Key("knots");
-        w.BeginArray();
-        for (const double k : s.knots()) w.Double(k);
-        w.EndArray();
-        w.Key("control_points");
-        w.BeginArray();
-        for (const v1::Vec3& p : s.control_points()) WriteVec3(w, p);
-        w.EndArray();
-        w.EndObject();
-      }
-      w.EndObject();
+      WriteTrajectory(w, b.trajectory());
       w.Key("supports");
       w.BeginArray();
       for (const uint32_t id : b.supports()) w.Uint(id);
       w.EndArray();
+      if (b.sections_size() > 0) {
+        w.Key("sections");
+        w.BeginArray();
+        for (const v1::BlendSection& section : b.sections()) {
+          w.BeginObject();
+          w.Key("radius");
+          w.Double(section.radius());
+          if (section.radius_profile_size() > 0) {
+            w.Key("radius_profile");
+            WriteRadiusProfile(w, section.radius_profile());
+          }
+          w.Key("trajectory");
+          WriteTrajectory(w, section.trajectory());
+          w.EndObject();
+        }
+        w.EndArray();
+      }
+      if (b.has_convergence()) {
+        const v1::BlendConvergence& c = b.convergence();
+        w.Key("convergence");
+        w.BeginObject();
+        w.Key("start");
+        w.String(BlendStartName(c.start()));
+        w.Key("iterations");
+        w.Uint(c.iterations());
+        w.Key("energy");
+        w.Double(c.energy());
+        w.Key("rms_residual");
+        w.Double(c.rms_residual());
+        w.Key("converged");
+        w.Bool(c.converged());
+        w.EndObject();
+      }
       w.EndObject();
       break;
     }

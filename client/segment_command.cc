@@ -9,6 +9,7 @@
 #include "mesh/mesh_io.h"
 #include "result_json.h"
 #include "segmentation_ply.h"
+#include "trajectories_ply.h"
 
 namespace blendseg::client {
 namespace {
@@ -108,6 +109,7 @@ absl::StatusOr<SegmentCommandResult> RunSegmentCommand(const SegmentCommandOptio
   const std::filesystem::path dir(options.out_dir);
   result.result_json_path = (dir / "result.json").string();
   result.segmentation_path = (dir / "segmentation.ply").string();
+  result.trajectories_path = (dir / "trajectories.ply").string();
   result.total_ms = input->encode_ms + request_ms;
 
   const auto write_start = std::chrono::steady_clock::now();
@@ -125,6 +127,9 @@ absl::StatusOr<SegmentCommandResult> RunSegmentCommand(const SegmentCommandOptio
                                             reply->face_patch, reply->patches);
       !s.ok()) {
     return WithPath(s, result.segmentation_path);
+  }
+  if (absl::Status s = WriteTrajectoriesPly(result.trajectories_path, reply->patches); !s.ok()) {
+    return s;
   }
   result.client_timings_ms = context.client_timings_ms;
   result.client_timings_ms.emplace_back("write", MillisecondsSince(write_start));
@@ -168,7 +173,8 @@ void PrintSegmentSummary(std::ostream& out, const SegmentCommandResult& result) 
                 result.total_ms);
   out << buf;
   out << "wrote    " << result.result_json_path << '\n'
-      << "         " << result.segmentation_path << '\n';
+      << "         " << result.segmentation_path << '\n'
+      << "         " << result.trajectories_path << '\n';
 }
 
 }  // namespace blendseg::client

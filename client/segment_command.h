@@ -53,6 +53,7 @@ struct SegmentCommandResult {
   uint64_t input_vertices = 0;
   std::string result_json_path;   // out_dir/result.json
   std::string segmentation_path;  // out_dir/segmentation.ply
+  std::string trajectories_path;  // out_dir/trajectories.ply (blend ball-centre paths)
   double total_ms = 0;            // encode + request, as written to timings_ms.total
   std::vector<std::pair<std::string, double>> client_timings_ms;  // read, encode, request, write
 };

@@ -39,8 +39,10 @@ RUN apt-get update \
       libfmt9 \
       libcivetweb1 \
       libgcc-s1 \
+      libgmp10 \
       libgrpc++1.51 \
       libgrpc29 \
+      libmpfr6 \
       libprometheus-cpp-core1.0 \
       libprometheus-cpp-pull1.0 \
       libprotobuf32 \

@@ -60,9 +60,21 @@ add_library(blendseg_refinement STATIC
 target_link_libraries(blendseg_refinement PUBLIC blendseg_fitting blendseg_patches
                       blendseg_labelling absl::flat_hash_map PRIVATE TBB::tbb)
 
+# Stage 5. skeleton_start.cc instantiates CGAL's mean-curvature-flow
+# skeletonization (~1.5 GB, ~26 s to compile); keep it alone in its file.
+add_library(blendseg_blend_fitting STATIC
+  blend_fitting/bspline.cc
+  blend_fitting/fit_blends.cc
+  blend_fitting/offset_start.cc
+  blend_fitting/rolling_ball.cc
+  blend_fitting/skeleton_start.cc)
+target_link_libraries(blendseg_blend_fitting PUBLIC blendseg_patches blendseg_curvature
+                      blendseg_mesh absl::flat_hash_map
+                      PRIVATE CGAL::CGAL CGAL::Eigen3_support TBB::tbb)
+
 add_library(blendseg_pipeline STATIC
   pipeline/segment.cc)
-target_link_libraries(blendseg_pipeline PUBLIC blendseg_refinement blendseg_superfacet_labelling
+target_link_libraries(blendseg_pipeline PUBLIC blendseg_blend_fitting blendseg_refinement blendseg_superfacet_labelling
                       blendseg_superfacets blendseg_fitting blendseg_patches blendseg_labelling
                       blendseg_curvature blendseg_mesh)
 

@@ -25,6 +25,29 @@ void SetVec3(const Eigen::Vector3d& v, v1::Vec3* out) {
   out->set_z(v.z());
 }
 
+void TrajectoryToProto(const std::vector<Eigen::Vector3d>& points, bool closed,
+                       const BSplineCurve& bspline, v1::Trajectory* out) {
+  for (const Eigen::Vector3d& point : points) SetVec3(point, out->add_points());
+  out->set_closed(closed);
+  if (bspline.control_points.empty()) return;
+  v1::BSpline* spline = out->mutable_bspline();
+  spline->set_degree(static_cast<uint32_t>(bspline.degree));
+  for (double knot : bspline.knots) spline->add_knots(knot);
+  for (const Eigen::Vector3d& point : bspline.control_points) {
+    SetVec3(point, spline->add_control_points());
+  }
+}
+
+v1::BlendFitStart BlendStartToProto(BlendStart start) {
+  switch (start) {
+    case BlendStart::kAuto: return v1::BLEND_FIT_START_AUTO;
+    case BlendStart::kPrimitive: return v1::BLEND_FIT_START_PRIMITIVE;
+    case BlendStart::kOffset: return v1::BLEND_FIT_START_OFFSET;
+    case BlendStart::kSkeleton: return v1::BLEND_FIT_START_SKELETON;
+  }
+  return v1::BLEND_FIT_START_UNSPECIFIED;
+}
+
 // Serialized size of a length-delimited field with a one-byte tag holding
 // `payload` bytes.
 size_t DelimitedFieldSize(size_t payload) {
@@ -178,6 +201,36 @@ absl::StatusOr<SegmentOptions> OptionsFromProto(const v1::SegmentOptions& option
   if (roles.has_tangent_angle_mesh()) out.blend_roles.tangent_angle_mesh = roles.tangent_angle_mesh();
   if (roles.has_tangent_fraction()) out.blend_roles.tangent_fraction = roles.tangent_fraction();
   if (roles.has_max_arc()) out.blend_roles.max_arc = roles.max_arc();
+
+  const v1::BlendFittingOptions& bf = options.blend_fitting();
+  BlendFitOptions& bf_out = out.blend_fitting;
+  switch (bf.start()) {
+    case v1::BLEND_FIT_START_UNSPECIFIED:
+    case v1::BLEND_FIT_START_AUTO: bf_out.start = BlendStart::kAuto; break;
+    case v1::BLEND_FIT_START_PRIMITIVE: bf_out.start = BlendStart::kPrimitive; break;
+    case v1::BLEND_FIT_START_OFFSET: bf_out.start = BlendStart::kOffset; break;
+    case v1::BLEND_FIT_START_SKELETON: bf_out.start = BlendStart::kSkeleton; break;
+    default:
+      return absl::InvalidArgumentError(
+          absl::StrCat("blend_fitting.start ", static_cast<int>(bf.start()), " is unknown"));
+  }
+  switch (bf.radius_mode()) {
+    case v1::BLEND_RADIUS_MODE_UNSPECIFIED:
+    case v1::BLEND_RADIUS_MODE_AUTO: bf_out.radius_mode = BlendRadiusMode::kAuto; break;
+    case v1::BLEND_RADIUS_MODE_CONSTANT: bf_out.radius_mode = BlendRadiusMode::kConstant; break;
+    case v1::BLEND_RADIUS_MODE_VARIABLE: bf_out.radius_mode = BlendRadiusMode::kVariable; break;
+    default:
+      return absl::InvalidArgumentError(absl::StrCat(
+          "blend_fitting.radius_mode ", static_cast<int>(bf.radius_mode()), " is unknown"));
+  }
+  if (bf.has_beta2()) bf_out.rolling_ball.beta2 = bf.beta2();
+  if (bf.has_max_iterations()) bf_out.rolling_ball.max_iterations = bf.max_iterations();
+  if (bf.has_radius_tolerance()) bf_out.rolling_ball.radius_tolerance = bf.radius_tolerance();
+  if (bf.has_alternate()) bf_out.rolling_ball.alternate = bf.alternate();
+  if (bf.has_radius_smoothness()) bf_out.rolling_ball.radius_smoothness = bf.radius_smoothness();
+  if (bf.has_node_spacing()) bf_out.node_spacing = bf.node_spacing();
+  if (bf.has_split_angle()) bf_out.chains.split_angle = bf.split_angle();
+  if (bf.has_profile_threshold()) bf_out.profile_threshold = bf.profile_threshold();
   BLENDSEG_RETURN_IF_ERROR(ValidateSegmentOptions(out));
   return out;
 }
@@ -223,6 +276,22 @@ v1::SegmentOptions OptionsToProto(const SegmentOptions& options) {
   roles->set_tangent_angle_mesh(options.blend_roles.tangent_angle_mesh);
   roles->set_tangent_fraction(options.blend_roles.tangent_fraction);
   roles->set_max_arc(options.blend_roles.max_arc);
+
+  v1::BlendFittingOptions* bf = out.mutable_blend_fitting();
+  bf->set_start(BlendStartToProto(options.blend_fitting.start));
+  switch (options.blend_fitting.radius_mode) {
+    case BlendRadiusMode::kAuto: bf->set_radius_mode(v1::BLEND_RADIUS_MODE_AUTO); break;
+    case BlendRadiusMode::kConstant: bf->set_radius_mode(v1::BLEND_RADIUS_MODE_CONSTANT); break;
+    case BlendRadiusMode::kVariable: bf->set_radius_mode(v1::BLEND_RADIUS_MODE_VARIABLE); break;
+  }
+  bf->set_beta2(options.blend_fitting.rolling_ball.beta2);
+  bf->set_max_iterations(options.blend_fitting.rolling_ball.max_iterations);
+  bf->set_radius_tolerance(options.blend_fitting.rolling_ball.radius_tolerance);
+  bf->set_alternate(options.blend_fitting.rolling_ball.alternate);
+  bf->set_radius_smoothness(options.blend_fitting.rolling_ball.radius_smoothness);
+  bf->set_node_spacing(options.blend_fitting.node_spacing);
+  bf->set_split_angle(options.blend_fitting.chains.split_angle);
+  bf->set_profile_threshold(options.blend_fitting.profile_threshold);
   return out;
 }
 
@@ -290,23 +359,29 @@ v1::Patch PatchToProto(const Patch& patch) {
             s->set_radius(sample.radius);
           }
           if (!params.trajectory.empty() || !params.bspline.control_points.empty()) {
-            v1::Trajectory* trajectory = p->mutable_trajectory();
-            for (const Eigen::Vector3d& point : params.trajectory) {
-              SetVec3(point, trajectory->add_points());
-            }
-            trajectory->set_closed(params.trajectory_closed);
-            if (!params.bspline.control_points.empty()) {
-              v1::BSpline* spline = trajectory->mutable_bspline();
-              spline->set_degree(static_cast<uint32_t>(params.bspline.degree));
-              for (double knot : params.bspline.knots) spline->add_knots(knot);
-              for (const Eigen::Vector3d& point : params.bspline.control_points) {
-                SetVec3(point, spline->add_control_points());
-              }
-            }
+            TrajectoryToProto(params.trajectory, params.trajectory_closed, params.bspline,
+                              p->mutable_trajectory());
           }
           for (int32_t support : params.supports) {
             p->add_supports(static_cast<uint32_t>(support));
           }
+          for (const BlendSection& section : params.sections) {
+            v1::BlendSection* out_section = p->add_sections();
+            out_section->set_radius(section.radius);
+            for (const RadiusSample& sample : section.radius_profile) {
+              v1::RadiusSample* s = out_section->add_radius_profile();
+              s->set_t(sample.t);
+              s->set_radius(sample.radius);
+            }
+            TrajectoryToProto(section.trajectory, section.trajectory_closed, section.bspline,
+                              out_section->mutable_trajectory());
+          }
+          v1::BlendConvergence* convergence = p->mutable_convergence();
+          convergence->set_start(BlendStartToProto(params.convergence.start));
+          convergence->set_iterations(static_cast<uint32_t>(params.convergence.iterations));
+          convergence->set_energy(params.convergence.energy);
+          convergence->set_rms_residual(params.convergence.rms_residual);
+          convergence->set_converged(params.convergence.converged);
         }
       },
       patch.params);

@@ -59,6 +59,30 @@ struct BSplineCurve {
   std::vector<double> knots;
   std::vector<Eigen::Vector3d> control_points;
 };
+// BlendStart names how a rolling-ball fit was started (blendseg.v1.BlendFitStart).
+enum class BlendStart : int {
+  kAuto = 0,       // primitive where the blend fits a cylinder or torus, else offset
+  kPrimitive = 1,  // the fitted cylinder's axis or torus's centre circle
+  kOffset = 2,     // offset points p - r n
+  kSkeleton = 3,   // the paper's mesh contraction
+};
+// A blend's trajectory piece: one sub-trajectory with its own radius.
+struct BlendSection {
+  double radius = 0;
+  std::vector<RadiusSample> radius_profile;  // empty = constant
+  std::vector<Eigen::Vector3d> trajectory;
+  bool trajectory_closed = false;
+  BSplineCurve bspline;
+};
+// How the rolling-ball fit of a blend went.
+struct BlendConvergence {
+  BlendStart start = BlendStart::kAuto;  // the start actually used
+  int iterations = 0;                    // most over the sections
+  double energy = 0;                     // eq. 10 energy per sample, summed over sections
+  double rms_residual = 0;               // of sample distances minus the radius
+  double max_residual = 0;
+  bool converged = false;                // every section converged
+};
 struct BlendParams {
   double radius = 0;  // 0 = not fitted; mean radius when it varies
   std::vector<RadiusSample> radius_profile;      // empty = constant
@@ -66,6 +90,10 @@ struct BlendParams {
   bool trajectory_closed = false;
   BSplineCurve bspline;                          // empty control points = none
   std::vector<int32_t> supports;                 // patch ids
+  // All sub-trajectories when the blend is several (the main one, which
+  // the fields above repeat, first); empty when it is one.
+  std::vector<BlendSection> sections;
+  BlendConvergence convergence;                  // iterations 0 = not fitted
 };
 struct FreeformParams {};
 

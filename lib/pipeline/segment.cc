@@ -185,6 +185,7 @@ absl::Status ValidateSegmentOptions(const SegmentOptions& options) {
   BLENDSEG_RETURN_IF_ERROR(
       RequirePositive(roles.tangent_fraction, "blend_roles.tangent_fraction"));
   BLENDSEG_RETURN_IF_ERROR(RequirePositive(roles.max_arc, "blend_roles.max_arc"));
+  BLENDSEG_RETURN_IF_ERROR(ValidateBlendFitOptions(options.blend_fitting));
   if (options.patch_method != PatchMethod::kPaper &&
       options.patch_method != PatchMethod::kFitDriven) {
     return absl::InvalidArgumentError("patch_method must be PAPER or FIT_DRIVEN");
@@ -245,6 +246,9 @@ absl::StatusOr<SegmentResult> RunSegmentation(const Mesh& input, const SegmentOp
   labelling_timer.Finish(absl::StrCat(labelling.instance_count, " instances"));
 
   std::vector<int32_t> face_patch;
+  // Blend pieces merge when one rolling ball fits them within the
+  // refinement's tolerance (the paper's patches have none: no merging).
+  double merge_tolerance = 0;
   if (options.patch_method == PatchMethod::kPaper) {
     BLENDSEG_ASSIGN_OR_RETURN(PaperPatches paper,
                               MakePaperPatches(mesh, graph, superfacets, labelling, context,
@@ -260,6 +264,7 @@ absl::StatusOr<SegmentResult> RunSegmentation(const Mesh& input, const SegmentOp
                                options.refinement, context));
     result.statistics.noise_sigma = regions.noise;
     result.statistics.fit_tolerance = regions.tolerance;
+    merge_tolerance = regions.tolerance;
     patches_timer.Finish(absl::StrCat(regions.regions.size(), " patches"));
 
     // Fitting results and roles.
@@ -269,6 +274,13 @@ absl::StatusOr<SegmentResult> RunSegmentation(const Mesh& input, const SegmentOp
     face_patch = std::move(regions.face_region);
     fitting_timer.Finish();
   }
+
+  // Stage 5: rolling-ball fitting of the blends.
+  StageTimer blend_timer(context, Stage::kBlendFitting, &result.timings);
+  BLENDSEG_RETURN_IF_ERROR(FitBlends(mesh, graph, curvature, merge_tolerance,
+                                     options.blend_fitting, context, &face_patch,
+                                     &result.patches));
+  blend_timer.Finish();
 
   // Back to the input's face order.
   result.face_patch = ToInputFaces(input, repaired, face_patch, 0);

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "blend_fitting/fit_blends.h"
 #include "common/stage.h"
 #include "curvature/curvature.h"
 #include "labelling/initial_labelling.h"
@@ -38,6 +39,7 @@ struct SegmentOptions {
   PatchMethod patch_method = PatchMethod::kFitDriven;
   FitRegionOptions refinement;
   BlendRoleOptions blend_roles;
+  BlendFitOptions blend_fitting;
 };
 
 // What per-face arrays to compute into the result (patches always are).

@@ -323,6 +323,51 @@ def pred_blend_area_frac(mesh_ply, pred_dir):
     return float(A[np.isin(fp, np.asarray(blend_ids, np.int64))].sum() / tot)
 
 
+def blend_fit_metrics(mesh_ply, pred_dir, min_faces=200):
+    """Blend-fitting metrics beyond the evaluator's, from the GT per-face
+    patch ids and the prediction's face_patch:
+      missed_large_blends: GT blends of more than `min_faces` faces of which
+        less than half the area is predicted as blend (issue 4: no missed
+        blend of more than 200 faces);
+      profile_end_err: for GT blends with a radius_end (variable radius),
+        the largest relative error of the predicted radius_profile's two ends
+        against the GT radius and radius_end (either direction), on the
+        predicted blend patch that covers most of the GT blend; None when the
+        mesh has no variable blend, 1.0 when the prediction has no profile."""
+    mesh = ev.read_ply(mesh_ply)
+    with open(ev.gt_json_path(mesh_ply)) as fh:
+        meta = json.load(fh)
+    with open(os.path.join(pred_dir, "result.json")) as fh:
+        res = json.load(fh)
+    gp = np.asarray(mesh["face_props"]["patch"], np.int64)
+    fp = np.asarray(res["face_patch"], np.int64)
+    A = ev.face_areas(mesh["vertices"], mesh["faces"])
+    pred = {int(p["id"]): p for p in res.get("patches", []) if isinstance(p, dict)}
+    pred_blend = np.asarray([str(pred.get(int(i), {}).get("class", "")).lower() == "blend" for i in fp])
+    missed, end_err = 0, None
+    for g in meta.get("patches", []):
+        if g.get("class") != "blend":
+            continue
+        mask = gp == int(g["id"])
+        if int(mask.sum()) > min_faces and A[mask & pred_blend].sum() < 0.5 * A[mask].sum():
+            missed += 1
+        b = g.get("blend") or {}
+        if b.get("radius_end") is None:
+            continue
+        ids, counts = np.unique(fp[mask & pred_blend], return_counts=True)
+        err = 1.0
+        if len(ids):
+            prof = (pred[int(ids[np.argmax(counts)])].get("blend") or {}).get("radius_profile") or []
+            if len(prof) >= 2:
+                prof = sorted(prof)
+                r0, r1 = float(b["radius"]), float(b["radius_end"])
+                a, z = float(prof[0][1]), float(prof[-1][1])
+                err = min(max(abs(a - r0) / r0, abs(z - r1) / r1),
+                          max(abs(a - r1) / r1, abs(z - r0) / r0))
+        end_err = err if end_err is None else max(end_err, err)
+    return missed, end_err
+
+
 def gt_has_blends(gt_ply):
     with open(ev.gt_json_path(gt_ply)) as fh:
         meta = json.load(fh)
@@ -738,6 +783,7 @@ def score(gt_ply, pred_dir, client_err):
     r.pop("traceback", None)
     if r.get("status") == "ok":
         r["pred_blend_area_frac"] = pred_blend_area_frac(gt_ply, pred_dir)
+        r["missed_large_blends"], r["profile_end_err"] = blend_fit_metrics(gt_ply, pred_dir)
     return r
 
 

@@ -207,6 +207,18 @@ SegmentReply MakeReply() {
     *b->mutable_trajectory()->mutable_bspline()->add_control_points() = V(1, 0, 0);
     b->add_supports(0);
     b->add_supports(1);
+    for (int i = 0; i < 2; ++i) {
+      v1::BlendSection* section = b->add_sections();
+      section->set_radius(5.0 + i);
+      *section->mutable_trajectory()->add_points() = V(i, 0, 0);
+      *section->mutable_trajectory()->add_points() = V(i, 1, 0);
+    }
+    v1::BlendConvergence* c = b->mutable_convergence();
+    c->set_start(v1::BLEND_FIT_START_OFFSET);
+    c->set_iterations(7);
+    c->set_energy(0.25);
+    c->set_rms_residual(0.5);
+    c->set_converged(true);
   }
   v1::SegmentSummary& s = r.summary;
   s.set_face_count(r.face_patch.size());
@@ -297,6 +309,14 @@ TEST(ResultJsonTest, HasEverySchemaKey) {
       EXPECT_EQ(b["trajectory"]["bspline"]["control_points"].array.size(), 2u);
       ASSERT_EQ(b["supports"].array.size(), 2u);
       EXPECT_EQ(b["supports"][1].number, 1);
+      ASSERT_EQ(b["sections"].array.size(), 2u);
+      EXPECT_EQ(b["sections"][1]["radius"].number, 6.0);
+      EXPECT_EQ(b["sections"][1]["trajectory"]["points"].array.size(), 2u);
+      EXPECT_EQ(b["convergence"]["start"].string, "offset");
+      EXPECT_EQ(b["convergence"]["iterations"].number, 7);
+      EXPECT_EQ(b["convergence"]["energy"].number, 0.25);
+      EXPECT_EQ(b["convergence"]["rms_residual"].number, 0.5);
+      EXPECT_EQ(b["convergence"]["converged"].type, JsonValue::Type::kBool);
       continue;
     }
     ASSERT_TRUE(params_keys.count(cls)) << "unexpected class";

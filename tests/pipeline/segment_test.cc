@@ -2,6 +2,9 @@
 // timings, repairs and invariance to units and pose.
 #include "pipeline/segment.h"
 
+#include <algorithm>
+#include <cmath>
+#include <limits>
 #include <map>
 #include <set>
 
@@ -19,11 +22,11 @@ using ::blendseg::testing::IsOk;
 using ::blendseg::testing::StatusIs;
 using ::testing::HasSubstr;
 
-LabelledMesh TestBox() {
+LabelledMesh TestBox(double edge_length = 2.0) {
   RoundedBoxSpec spec;
   spec.size = {100, 60, 40};
   spec.radius = 6;
-  spec.edge_length = 2.0;
+  spec.edge_length = edge_length;
   return MakeRoundedBox(spec);
 }
 
@@ -80,7 +83,70 @@ TEST(SegmentTest, ReportsEveryStageInOrderWithProgressFromZeroToOne) {
   EXPECT_THAT(timed, ::testing::ElementsAre(Stage::kRepair, Stage::kCurvature,
                                             Stage::kInitialLabelling, Stage::kSuperfacets,
                                             Stage::kSuperfacetLabelling, Stage::kPatches,
-                                            Stage::kFitting));
+                                            Stage::kFitting, Stage::kBlendFitting));
+}
+
+// Stage 5 on the rounded box: every edge fillet is a rolling ball of radius
+// 6 whose centre curve lies 6 from each of its faces' vertices, with a cubic
+// B-spline through it; the corners are balls that do not roll. (At edge
+// length 2, only five faces across a fillet, refinement still merges corner
+// pieces into fillets; see the README's known issues.)
+TEST(SegmentTest, RoundedBoxFilletsGetRadiusTrajectoryAndBSpline) {
+  const LabelledMesh box = TestBox(1.0);
+  auto result = Segment(box.mesh);
+  ASSERT_THAT(result, IsOk());
+  int rolling = 0;
+  for (const Patch& patch : result->patches) {
+    if (patch.patch_class != PatchClass::kBlend) continue;
+    const auto& blend = std::get<BlendParams>(patch.params);
+    SCOPED_TRACE(patch.id);
+    EXPECT_NEAR(blend.radius, 6.0, 0.06);
+    EXPECT_GE(blend.supports.size(), 2u);
+    if (blend.trajectory.size() < 2) continue;  // a corner
+    ++rolling;
+    ASSERT_EQ(blend.bspline.degree, 3);
+    EXPECT_EQ(blend.bspline.knots.size(), blend.bspline.control_points.size() + 4);
+    EXPECT_TRUE(blend.convergence.converged);
+    // Distance of the fillet's vertices to the nearest trajectory sample: the
+    // radius, up to half the sample spacing (about the mean edge length, 1)
+    // across; a few vertices at the corners, where the ball stops, are nearer.
+    std::vector<double> nearest;
+    for (size_t f = 0; f < result->face_patch.size(); ++f) {
+      if (result->face_patch[f] != patch.id) continue;
+      for (int c = 0; c < 3; ++c) {
+        const Eigen::Vector3d& v = box.mesh.positions[box.mesh.faces[f][c]];
+        double d = std::numeric_limits<double>::infinity();
+        for (const Eigen::Vector3d& q : blend.trajectory) d = std::min(d, (v - q).norm());
+        nearest.push_back(d);
+      }
+    }
+    ASSERT_FALSE(nearest.empty());
+    std::sort(nearest.begin(), nearest.end());
+    EXPECT_GT(nearest[nearest.size() / 10], 6.0 - 0.06);
+    EXPECT_LT(nearest.back(), std::hypot(6.0, 0.6));
+  }
+  EXPECT_EQ(rolling, 12);
+}
+
+TEST(SegmentTest, EveryBlendStartGivesTheFilletRadius) {
+  const LabelledMesh box = TestBox(1.0);
+  for (BlendStart start : {BlendStart::kPrimitive, BlendStart::kOffset, BlendStart::kSkeleton}) {
+    SCOPED_TRACE(static_cast<int>(start));
+    SegmentOptions options;
+    options.blend_fitting.start = start;
+    auto result = RunSegmentation(box.mesh, options, SegmentOutputs{}, MeshLimits{}, RunContext{});
+    ASSERT_THAT(result, IsOk());
+    int fitted = 0;
+    for (const Patch& patch : result->patches) {
+      if (patch.patch_class != PatchClass::kBlend) continue;
+      const auto& blend = std::get<BlendParams>(patch.params);
+      if (blend.convergence.iterations == 0) continue;
+      ++fitted;
+      EXPECT_EQ(blend.convergence.start, start);
+      EXPECT_NEAR(blend.radius, 6.0, start == BlendStart::kSkeleton ? 0.6 : 0.12);
+    }
+    EXPECT_GE(fitted, 12);
+  }
 }
 
 TEST(SegmentTest, SameLabelsAfterScalingAndRigidMotion) {
