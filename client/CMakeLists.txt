@@ -11,6 +11,7 @@ add_library(blendseg_client_lib STATIC
   bench_command.cc
   cli.cc
   json_writer.cc
+  load_command.cc
   option_path.cc
   progress.cc
   result_json.cc

@@ -23,6 +23,7 @@
 #include "bench_command.h"
 #include "client.h"
 #include "google/protobuf/text_format.h"
+#include "load_command.h"
 #include "mesh/mesh_io.h"
 #include "option_path.h"
 #include "progress.h"
@@ -433,6 +434,54 @@ int CmdBench(const std::vector<std::string>& args, const CliStreams& s) {
   return kExitOk;
 }
 
+int CmdLoad(const std::vector<std::string>& args, const CliStreams& s) {
+  ParsedArgs a;
+  const FlagSpec spec = WithConnection({{"--clients", "--requests-per-client", "--deadline-ms",
+                                         "--cancel-after-ms", "--json", "--option",
+                                         "--quantization-bits"},
+                                        {}});
+  if (auto e = Parse("load", args, spec, &a)) return ReportUsage(s, *e);
+  if (a.positionals.size() != 1) return ReportUsage(s, {"load needs exactly one INPUT mesh file"});
+  LoadOptions options;
+  options.input = a.positionals[0];
+  const std::pair<const char*, int*> counts[] = {{"--clients", &options.clients},
+                                                 {"--requests-per-client",
+                                                  &options.requests_per_client}};
+  for (const auto& [flag, target] : counts) {
+    const auto v = a.Get(flag);
+    if (!v) return ReportUsage(s, {absl::StrCat("load needs ", flag, " N")});
+    // Each client is a thread: the cap keeps a typo from starting a million.
+    if (!absl::SimpleAtoi(*v, target) || *target < 1 || *target > 10000) {
+      return ReportUsage(s, {absl::StrCat(flag, " must be 1..10000, got '", *v, "'")});
+    }
+  }
+  const std::pair<const char*, std::optional<std::chrono::milliseconds>*> times[] = {
+      {"--deadline-ms", &options.deadline}, {"--cancel-after-ms", &options.cancel_after}};
+  for (const auto& [flag, target] : times) {
+    const auto v = a.Get(flag);
+    if (!v) continue;
+    int64_t ms = 0;
+    if (!absl::SimpleAtoi(*v, &ms) || ms < 1 || ms > 86'400'000) {
+      return ReportUsage(s, {absl::StrCat(flag, " must be 1..86400000 ms, got '", *v, "'")});
+    }
+    *target = std::chrono::milliseconds(ms);
+  }
+  if (auto code = ConnectFlags(a, s, &options.connection)) return *code;
+  if (auto e = QuantizationFromArgs(a, &options.quantization_bits)) return ReportUsage(s, *e);
+  if (auto e = OptionsFromArgs(a, &options.options)) return ReportUsage(s, *e);
+
+  absl::StatusOr<LoadReport> report = RunLoad(options, &s.err);
+  if (!report.ok()) return ReportFailure(s, report.status());
+  PrintLoadReport(s.out, options, *report);
+  if (auto json = a.Get("--json")) {
+    if (const absl::Status st = WriteLoadJson(*json, options, *report); !st.ok()) {
+      return ReportFailure(s, st);
+    }
+    s.out << "wrote " << *json << '\n';
+  }
+  return report->Passed() ? kExitOk : kExitFailure;
+}
+
 }  // namespace
 
 std::string FormatError(const absl::Status& status) {
@@ -462,9 +511,19 @@ usage:
                  [--option NAME=VALUE ...] [--quantization-bits N]
       Segment each input N times (default 3) and print the median per-stage
       server time, client end-to-end time and faces/second.
+  blendseg load INPUT --clients N --requests-per-client M [--server HOST:PORT]
+                [--deadline-ms D] [--cancel-after-ms C] [--json OUT]
+                [--option NAME=VALUE ...] [--quantization-bits N]
+      Load test: after one reference run, N concurrent clients each send M
+      Segment requests of INPUT. Prints the count per status, latency
+      percentiles and throughput, and checks every accepted result against the
+      reference and, afterwards, health and one more Segment. --deadline-ms:
+      per-call deadline; --cancel-after-ms: cancel each call after C ms. Exit 1
+      on a differing result, a status other than OK / RESOURCE_EXHAUSTED (and
+      CANCELLED / DEADLINE_EXCEEDED in those modes) or a failed check.
   blendseg help | version
 
-common flags of segment, info, health and bench:
+common flags of segment, info, health, bench and load:
   --server HOST:PORT    gRPC target (default 127.0.0.1:50051); e.g.
                         dns:///blendseg:50051 with --lb round_robin to spread
                         calls over every address the name resolves to
@@ -508,9 +567,10 @@ int RunCli(const std::vector<std::string>& args, const CliStreams& streams) {
   if (command == "health") return CmdHealth(rest, streams);
   if (command == "sample") return CmdSample(rest, streams);
   if (command == "bench") return CmdBench(rest, streams);
-  return ReportUsage(streams,
-                     {absl::StrCat("unknown command '", command,
-                                   "'; commands are segment, info, health, sample, bench, help")});
+  if (command == "load") return CmdLoad(rest, streams);
+  return ReportUsage(streams, {absl::StrCat("unknown command '", command,
+                                            "'; commands are segment, info, health, sample, "
+                                            "bench, load, help")});
 }
 
 }  // namespace blendseg::client

@@ -1,5 +1,5 @@
 // cli.h: the `blendseg` command line (subcommands segment, info, health,
-// sample, bench) as a function, so that tests can run it in-process.
+// sample, bench, load) as a function, so that tests can run it in-process.
 #ifndef BLENDSEG_CLIENT_CLI_H_
 #define BLENDSEG_CLIENT_CLI_H_
 

@@ -21,6 +21,12 @@ target_compile_definitions(client_binary_test PRIVATE
   BLENDSEG_CLI_PATH="$<TARGET_FILE:blendseg>")
 add_dependencies(client_binary_test blendseg)
 
+# Load and fault test: `blendseg load` against an in-process server.
+blendseg_add_test(client_load_test
+  SOURCES load_test.cc
+  LIBS blendseg_client_lib blendseg_server_lib
+  LABELS client integration)
+
 # The runtime stage of deploy/Dockerfile must name exactly the Debian
 # packages of the shared libraries the two binaries load (ldd + dpkg -S).
 # Not meaningful for sanitizer builds (libasan/libubsan are not shipped).
