@@ -181,7 +181,10 @@ std::optional<UsageError> ConnectionSecurityFromArgs(const ParsedArgs& a, Connec
   return std::nullopt;
 }
 
-// ConnectionFromArgs reads --server, --timeout and --lb.
+// Retries of an UNAVAILABLE call, unless --retries says otherwise.
+constexpr int kDefaultRetries = 3;
+
+// ConnectionFromArgs reads --server, --timeout, --lb and --retries.
 std::optional<UsageError> ConnectionFromArgs(const ParsedArgs& a, ConnectionOptions* c) {
   if (auto server = a.Get("--server")) {
     if (server->empty()) return UsageError{"--server needs HOST:PORT"};
@@ -201,6 +204,14 @@ std::optional<UsageError> ConnectionFromArgs(const ParsedArgs& a, ConnectionOpti
       return UsageError{absl::StrCat("--lb must be round_robin or pick_first, got '", *lb, "'")};
     }
     c->lb_policy = *lb;
+  }
+  c->retry.max_attempts = kDefaultRetries + 1;
+  if (auto retries = a.Get("--retries")) {
+    int n = 0;
+    if (!absl::SimpleAtoi(*retries, &n) || n < 0 || n > 100) {
+      return UsageError{absl::StrCat("--retries must be 0..100, got '", *retries, "'")};
+    }
+    c->retry.max_attempts = n + 1;
   }
   return std::nullopt;
 }
@@ -228,7 +239,7 @@ std::optional<UsageError> OptionsFromArgs(const ParsedArgs& a, v1::SegmentOption
 
 const std::set<std::string> kConnectionFlags = {
     "--server",   "--timeout", "--lb",           "--tls-ca",
-    "--tls-cert", "--tls-key", "--tls-server-name", "--auth-token-file"};
+    "--tls-cert", "--tls-key", "--tls-server-name", "--auth-token-file", "--retries"};
 const std::set<std::string> kConnectionSwitches = {"--tls"};
 
 FlagSpec WithConnection(FlagSpec spec) {
@@ -252,6 +263,11 @@ int ReportFailure(const CliStreams& s, const absl::Status& status) {
 // be read).
 std::optional<int> ConnectFlags(const ParsedArgs& a, const CliStreams& s, ConnectionOptions* c) {
   if (auto e = ConnectionFromArgs(a, c)) return ReportUsage(s, *e);
+  std::ostream* err = &s.err;
+  c->on_retry = [err](const absl::Status& status, int attempt, std::chrono::milliseconds wait) {
+    *err << "retrying after " << FormatError(status) << " (attempt " << attempt << "), in "
+         << wait.count() << " ms\n";
+  };
   absl::Status file_error;
   if (auto e = ConnectionSecurityFromArgs(a, c, &file_error)) return ReportUsage(s, *e);
   if (!file_error.ok()) return ReportFailure(s, file_error);
@@ -529,6 +545,10 @@ common flags of segment, info, health, bench and load:
                         calls over every address the name resolves to
   --timeout S           deadline of each call in seconds (default 600)
   --lb round_robin|pick_first   load-balancing policy (default pick_first)
+  --retries N           segment and bench: repeat a call that ends UNAVAILABLE
+                        (server down, restarting, draining) up to N times,
+                        waiting 0.25 s, 0.5 s, 1 s ... (max 4 s, +-20 %)
+                        (default 3; load never retries)
   --tls                 use TLS, verifying the server against the system roots
   --tls-ca FILE         verify the server against this CA bundle (PEM)
   --tls-cert FILE --tls-key FILE   client certificate and key (mutual TLS)

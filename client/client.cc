@@ -1,6 +1,9 @@
 #include "client.h"
 
+#include <algorithm>
 #include <chrono>
+#include <random>
+#include <thread>
 #include <utility>
 
 #include <grpcpp/grpcpp.h>
@@ -208,9 +211,24 @@ void Client::AddCredentials(grpc::ClientContext* context) const {
 
 absl::StatusOr<SegmentReply> Client::Segment(const v1::SegmentRequest& request,
                                              const ProgressHandler& on_progress) {
-  grpc::ClientContext context;
-  SetDeadline(&context, options_.timeout);
-  return SegmentWithContext(&context, request, on_progress);
+  const ConnectionOptions::RetryPolicy& retry = options_.retry;
+  std::mt19937 jitter_source(std::random_device{}());
+  std::uniform_real_distribution<double> jitter(0.8, 1.2);
+  double backoff_ms = static_cast<double>(retry.initial_backoff.count());
+  for (int attempt = 1;; ++attempt) {
+    grpc::ClientContext context;
+    SetDeadline(&context, options_.timeout);
+    absl::StatusOr<SegmentReply> reply = SegmentWithContext(&context, request, on_progress);
+    if (reply.ok() || !absl::IsUnavailable(reply.status()) || attempt >= retry.max_attempts) {
+      return reply;
+    }
+    const auto wait = std::chrono::milliseconds(static_cast<int64_t>(
+        std::min(backoff_ms, static_cast<double>(retry.max_backoff.count())) *
+        jitter(jitter_source)));
+    if (options_.on_retry) options_.on_retry(reply.status(), attempt, wait);
+    std::this_thread::sleep_for(wait);
+    backoff_ms *= retry.multiplier;
+  }
 }
 
 absl::StatusOr<SegmentReply> Client::SegmentWithContext(grpc::ClientContext* context,

@@ -44,6 +44,21 @@ struct ConnectionOptions {
   // Sent as "authorization: Bearer <token>" with every call; empty = none.
   // Visible ASCII only.
   std::string auth_token;
+  // Segment() retries a call that ends UNAVAILABLE (server down, restarting
+  // or draining: the service is stateless, so the whole call is repeated),
+  // waiting initial_backoff, then multiplier times longer each time up to
+  // max_backoff, each wait with +-20 % jitter. gRPC's own retries cannot do
+  // this once the stream has delivered a progress event. The library
+  // default is no retry; the CLI retries 3 times (--retries).
+  struct RetryPolicy {
+    int max_attempts = 1;  // 1 = no retry
+    std::chrono::milliseconds initial_backoff{250};
+    std::chrono::milliseconds max_backoff{4000};
+    double multiplier = 2.0;
+  } retry;
+  // Called before each retry's wait (attempt = the attempt that failed, 1..).
+  std::function<void(const absl::Status& status, int attempt, std::chrono::milliseconds wait)>
+      on_retry;
 };
 
 // SegmentReply is a whole Segment result, reassembled from its parts.
@@ -67,7 +82,8 @@ class Client {
   static absl::StatusOr<std::unique_ptr<Client>> Connect(const ConnectionOptions& options);
 
   // Segment sends `request`, calls `on_progress` for each progress event as
-  // it arrives, and returns the reassembled result. A non-OK gRPC status is
+  // it arrives, and returns the reassembled result; UNAVAILABLE is retried
+  // as options().retry says (progress restarts with each attempt). A non-OK gRPC status is
   // returned as the absl::Status with the same code and message. A stream
   // whose parts do not add up (missing summary, wrong face count, overlapping
   // offsets) is INTERNAL.

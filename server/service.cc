@@ -1,6 +1,7 @@
 #include "server/service.h"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <deque>
 #include <exception>
@@ -105,6 +106,10 @@ struct SegmentCall {
   absl::Status final_status;
 
   CancelToken cancel;
+  // Set when the server (shutting down past its grace period), not the
+  // client, cancelled the job: the call then ends UNAVAILABLE, which clients
+  // retry elsewhere, instead of CANCELLED.
+  std::atomic<bool> cancelled_by_server{false};
   Clock::time_point deadline = Clock::time_point::max();
   // The job's share of the memory budget, from before it is queued until
   // Complete(); only the thread that owns the job touches it.
@@ -220,6 +225,10 @@ SegmentReactor::SegmentReactor(BlendSegServiceImpl* service, grpc::CallbackServe
       } catch (const std::exception& e) {
         result = absl::InternalError(absl::StrCat("job failed: ", e.what()));
       }
+      if (absl::IsCancelled(result) && call->cancelled_by_server.load()) {
+        result = absl::UnavailableError(absl::StrCat(
+            "server shut down while the job ran (", result.message(), "); retry"));
+      }
       Complete(call, std::move(result));
     };
     job.drop = [call](const absl::Status& why) {
@@ -231,7 +240,10 @@ SegmentReactor::SegmentReactor(BlendSegServiceImpl* service, grpc::CallbackServe
       }
     };
     job.is_cancelled = [call] { return call->cancel.IsCancelled(); };
-    job.cancel = [call] { call->cancel.Cancel(); };
+    job.cancel = [call] {
+      call->cancelled_by_server.store(true);
+      call->cancel.Cancel();
+    };
     status = service->pool_->Submit(std::move(job));
     if (status.code() == absl::StatusCode::kUnavailable) {
       status = absl::UnavailableError("server is shutting down");

@@ -8,7 +8,7 @@ blendseg_add_test(client_unit_test
 
 # Integration: the client library against an in-process server.
 blendseg_add_test(client_integration_test
-  SOURCES segment_command_test.cc
+  SOURCES segment_command_test.cc retry_test.cc
   LIBS blendseg_client_lib blendseg_server_lib
   LABELS client integration)
 

@@ -892,12 +892,14 @@ TEST_F(ServiceTest, ShutdownCancelsWhatOutlivesTheGracePeriod) {
   EXPECT_GE(took, kGrace - std::chrono::milliseconds(20));
   EXPECT_LT(took, kWaitLimit);
 
-  // Every call has a final status: the running job was cancelled, the
-  // queued one dropped.
+  // Every call has a final status: the running job was cancelled (and the
+  // call answered UNAVAILABLE, which clients retry elsewhere), the queued
+  // one dropped.
   ASSERT_TRUE(Ready(running));
   ASSERT_TRUE(Ready(queued));
   EXPECT_THAT(running.get(),
-              StatusIs(absl::StatusCode::kCancelled, HasSubstr("cancelled during repair")));
+              StatusIs(absl::StatusCode::kUnavailable,
+                       HasSubstr("server shut down while the job ran (cancelled during repair)")));
   EXPECT_THAT(queued.get(), StatusIs(absl::StatusCode::kUnavailable,
                                      HasSubstr("server shut down before the job started")));
   EXPECT_EQ(gate.started(), 1);
