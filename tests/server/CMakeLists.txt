@@ -51,3 +51,12 @@ blendseg_add_test(memory_guard_test
 # (cmake --build DIR --target raw_segment_tool).
 add_executable(raw_segment_tool EXCLUDE_FROM_ALL raw_segment_tool.cc)
 target_link_libraries(raw_segment_tool PRIVATE blendseg_client_core blendseg_lib)
+
+# The built blendseg-server under load gets SIGTERM: drains, exits 0.
+blendseg_add_test(server_sigterm_test
+  SOURCES sigterm_test.cc
+  LIBS blendseg_client_core blendseg_shapes blendseg_mesh
+  LABELS server integration)
+target_compile_definitions(server_sigterm_test PRIVATE
+  BLENDSEG_SERVER_PATH="$<TARGET_FILE:blendseg-server>")
+add_dependencies(server_sigterm_test blendseg-server)
