@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <queue>
 #include <string>
@@ -9,12 +10,12 @@
 #include <utility>
 
 #include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
 #include "common/parallel.h"
 #include "common/union_find.h"
-#include "fitting/face_sample.h"
 #include "common/status_macros.h"
 #include "mesh/noise.h"
 #include "mesh/part_scale.h"
@@ -45,6 +46,11 @@ constexpr PrimitiveType kAllTypes[] = {PrimitiveType::kPlane, PrimitiveType::kSp
 constexpr PrimitiveType kCheapTypes[] = {PrimitiveType::kPlane, PrimitiveType::kSphere,
                                          PrimitiveType::kCylinder};
 constexpr int kMinFacesToFit = 3;
+// Face lists at least this long are tested against a primitive in parallel.
+constexpr size_t kParallelFaces = 2048;
+// Samples of at least this many points are fitted to several types in
+// parallel.
+constexpr size_t kParallelFitPoints = 2048;
 // Largest piece AbsorbSmallRegions treats as a noise island.
 constexpr int32_t kMaxIslandFaces = 20;
 
@@ -68,16 +74,22 @@ class Refiner {
         centroid_(num_faces_),
         area_(num_faces_),
         face_seen_(mesh.faces.size(), -1) {
-    for (int32_t f = 0; f < num_faces_; ++f) {
-      normal_[f] = FaceNormal(mesh, f);
-      centroid_[f] = FaceCentroid(mesh, f);
-      area_[f] = FaceArea(mesh, f);
-    }
-    diameter_ = std::max(PartDiameter(mesh), 1e-300);
-    mean_edge_ = ComputeEdgeLengthStats(mesh).mean;
+    cancel_only_.cancel = context.cancel;
   }
 
   absl::StatusOr<FitRegions> Run(const std::vector<int32_t>& initial) {
+    BLENDSEG_RETURN_IF_ERROR(ParallelFor(
+        num_faces_, cancel_only_, Stage::kPatches,
+        [&](int64_t begin, int64_t end) {
+          for (int64_t f = begin; f < end; ++f) {
+            normal_[f] = FaceNormal(mesh_, static_cast<int32_t>(f));
+            centroid_[f] = FaceCentroid(mesh_, static_cast<int32_t>(f));
+            area_[f] = FaceArea(mesh_, static_cast<int32_t>(f));
+          }
+        },
+        1));
+    diameter_ = std::max(PartDiameter(mesh_), 1e-300);
+    mean_edge_ = ComputeEdgeLengthStats(mesh_).mean;
     BLENDSEG_ASSIGN_OR_RETURN(noise_, EstimateNoiseSigma(mesh_, context_, Stage::kPatches));
     // The noise level sets the distance tolerance.
     const Components pieces = LabelComponents(graph_, initial);
@@ -87,29 +99,25 @@ class Refiner {
     }
     tolerance_ = std::max(options_.noise_factor * noise_, options_.tolerance_floor * diameter_);
     normal_tolerance_ = options_.normal_tolerance + 2.0 * noise_ / std::max(mean_edge_, 1e-300);
+    cos_normal_tolerance_ = std::cos(normal_tolerance_);
 
     // Fit every superfacet, in parallel: the cheap types first; cones and
     // tori (slow) only on superfacets that could be one surface (no sharp
     // edge inside, one stage-1 class). The others straddle two surfaces and
     // are sorted out on the leftovers.
     std::vector<std::optional<PrimitiveFit>> initial_fit(pieces.count);
-    auto fit_range = [&](int64_t begin, int64_t end) {
-      for (int64_t r = begin; r < end; ++r) {
-        const std::vector<int32_t>& faces = initial_faces[r];
-        if (static_cast<int32_t>(faces.size()) < kMinFacesToFit) continue;
-        std::optional<PrimitiveFit> fit = ChooseFit(faces, FitTypes(faces, kCheapTypes));
-        if (!fit && IsSmoothAndOneClass(faces)) {
-          fit = FitAndChoose(faces, /*min_level=*/2, /*max_level=*/3);
-        }
-        initial_fit[r] = std::move(fit);
+    std::vector<int64_t> piece_faces(pieces.count);
+    for (int32_t r = 0; r < pieces.count; ++r) piece_faces[r] = initial_faces[r].size();
+    // Progress is reported here, after the loop.
+    BLENDSEG_RETURN_IF_ERROR(ForEachWeighted(piece_faces, [&](int32_t r) {
+      const std::vector<int32_t>& faces = initial_faces[r];
+      if (static_cast<int32_t>(faces.size()) < kMinFacesToFit) return;
+      std::optional<PrimitiveFit> fit = ChooseFit(faces, FitTypes(faces, kCheapTypes));
+      if (!fit && IsSmoothAndOneClass(faces)) {
+        fit = FitAndChoose(faces, /*min_level=*/2, /*max_level=*/3);
       }
-    };
-    RunContext cancel_only;  // progress is reported here, after the loop
-    cancel_only.cancel = context_.cancel;
-    if (absl::Status s = ParallelFor(pieces.count, cancel_only, Stage::kPatches, fit_range);
-        !s.ok()) {
-      return s;
-    }
+      initial_fit[r] = std::move(fit);
+    }));
     context_.Report(Stage::kPatches, 0.3, "superfacets fitted");
     face_region_.assign(num_faces_, kUnassigned);
     for (int32_t r = 0; r < pieces.count; ++r) {
@@ -158,7 +166,8 @@ class Refiner {
   }
 
   // Per-thread scratch of Sample / VertexDistances: a slot per mesh vertex
-  // (-1 between calls) and the vertices touched.
+  // (-1 between calls) and the vertices touched. Never held across a
+  // parallel loop: a thread waiting on one may run another task meanwhile.
   struct Scratch {
     std::vector<int32_t> vertex_slot;
     std::vector<int32_t> touched;
@@ -169,7 +178,19 @@ class Refiner {
     std::optional<PrimitiveFit> fit;
     bool alive = true;
     bool stale = false;  // faces holds entries that left the region
+    // Changes with the face set (see Assign); the fit only changes with it
+    // (merges refit right after Absorb). So (id, version) names a face set
+    // and its primitive.
+    int64_t version = 0;
   };
+
+  // Puts face f into region r (or kUnassigned). Every change of a region's
+  // face set but AddRegion's goes through here.
+  void Assign(int32_t f, int32_t r) {
+    if (face_region_[f] >= 0) ++regions_[face_region_[f]].version;
+    if (r >= 0) ++regions_[r].version;
+    face_region_[f] = r;
+  }
 
   double RegionArea(const std::vector<int32_t>& faces) const {
     double a = 0;
@@ -179,20 +200,66 @@ class Refiner {
 
   // The distinct vertices of `faces`, with normals averaged over those faces
   // only (so that a vertex on an edge gets the normal of this side).
+  // SampleFaceVertices, step for step (the same sample, bit for bit), with
+  // the cached face normals and areas: sampling runs for every fit, on up to
+  // the whole mesh.
   FitSample Sample(const std::vector<int32_t>& faces) const {
-    return SampleFaceVertices(mesh_, faces, &LocalScratch().vertex_slot);
+    Scratch& scratch = LocalScratch();
+    std::vector<int32_t>& slot_of = scratch.vertex_slot;
+    std::vector<int32_t>& touched = scratch.touched;
+    touched.clear();
+    FitSample sample;
+    // About one vertex per two faces on a surface; a strip has more.
+    sample.points.reserve(faces.size() / 2 + 16);
+    sample.normals.reserve(faces.size() / 2 + 16);
+    sample.weights.reserve(faces.size() / 2 + 16);
+    for (int32_t f : faces) {
+      const Vec3& normal = normal_[f];
+      const double area = area_[f];
+      for (int32_t v : mesh_.faces[f]) {
+        if (slot_of[v] < 0) {
+          slot_of[v] = static_cast<int32_t>(sample.points.size());
+          touched.push_back(v);
+          sample.points.push_back(mesh_.positions[v]);
+          sample.normals.push_back(Vec3::Zero());
+          sample.weights.push_back(0);
+        }
+        const int32_t slot = slot_of[v];
+        sample.normals[slot] += area * normal;
+        sample.weights[slot] += area / 3;
+      }
+    }
+    for (int32_t v : touched) slot_of[v] = -1;
+    for (Vec3& n : sample.normals) {
+      const double len = n.norm();
+      n = len > 0 ? Vec3(n / len) : Vec3::UnitZ();
+    }
+    return sample;
+  }
+
+  // The fits of `types` that succeed, in that order. The fits are
+  // independent: on a large sample they run in parallel.
+  std::vector<PrimitiveFit> FitEach(const FitSample& sample,
+                                    const std::vector<PrimitiveType>& types) const {
+    std::vector<absl::StatusOr<PrimitiveFit>> results(types.size(),
+                                                      absl::UnknownError("not fitted"));
+    auto fit_one = [&](size_t i) { results[i] = FitPrimitive(sample, types[i]); };
+    if (types.size() > 1 && sample.points.size() >= kParallelFitPoints) {
+      tbb::parallel_for(size_t{0}, types.size(), fit_one);
+    } else {
+      for (size_t i = 0; i < types.size(); ++i) fit_one(i);
+    }
+    std::vector<PrimitiveFit> fits;
+    for (absl::StatusOr<PrimitiveFit>& fit : results) {
+      if (fit.ok()) fits.push_back(*std::move(fit));
+    }
+    return fits;
   }
 
   template <typename Types>
   std::vector<PrimitiveFit> FitTypes(const std::vector<int32_t>& faces, const Types& types) const {
-    std::vector<PrimitiveFit> fits;
-    if (static_cast<int32_t>(faces.size()) < kMinFacesToFit) return fits;
-    const FitSample sample = Sample(faces);
-    for (PrimitiveType type : types) {
-      absl::StatusOr<PrimitiveFit> fit = FitPrimitive(sample, type);
-      if (fit.ok()) fits.push_back(*std::move(fit));
-    }
-    return fits;
+    if (static_cast<int32_t>(faces.size()) < kMinFacesToFit) return {};
+    return FitEach(Sample(faces), std::vector<PrimitiveType>(std::begin(types), std::end(types)));
   }
 
   std::vector<double> VertexDistances(const std::vector<int32_t>& faces,
@@ -219,7 +286,7 @@ class Refiner {
   double Residual(int32_t f, const PrimitiveFit& fit) const {
     const Vec3 surface_normal = PrimitiveNormal(fit, centroid_[f]);
     const double cosine = std::abs(surface_normal.dot(normal_[f]));
-    if (cosine < std::cos(normal_tolerance_)) return kInfinity;
+    if (cosine < cos_normal_tolerance_) return kInfinity;
     double worst = 0;
     for (int32_t v : mesh_.faces[f]) {
       worst = std::max(worst, PrimitiveDistance(fit, mesh_.positions[v]));
@@ -228,27 +295,63 @@ class Refiner {
   }
   bool Fits(int32_t f, const PrimitiveFit& fit) const { return Residual(f, fit) <= 1.0; }
 
+  // fits[i - begin] = Fits(faces[i], fit) for i in [begin, end), in
+  // parallel. Callers add up areas in list order themselves, so that sums do
+  // not depend on the threads. False when cancelled.
+  bool TestFaces(const std::vector<int32_t>& faces, size_t begin, size_t end,
+                 const PrimitiveFit& fit, std::vector<uint8_t>* fits) const {
+    fits->resize(end - begin);
+    return ParallelFor(
+               static_cast<int64_t>(end - begin), cancel_only_, Stage::kPatches,
+               [&](int64_t b, int64_t e) {
+                 for (int64_t i = b; i < e; ++i) (*fits)[i] = Fits(faces[begin + i], fit);
+               },
+               1)
+        .ok();
+  }
+
   double InlierAreaFraction(const std::vector<int32_t>& faces, const PrimitiveFit& fit) const {
     double in = 0, total = 0;
-    for (int32_t f : faces) {
-      total += area_[f];
-      if (Fits(f, fit)) in += area_[f];
+    if (faces.size() < kParallelFaces) {
+      for (int32_t f : faces) {
+        total += area_[f];
+        if (Fits(f, fit)) in += area_[f];
+      }
+    } else {
+      std::vector<uint8_t> fits;
+      if (!TestFaces(faces, 0, faces.size(), fit, &fits)) return 0;
+      for (size_t i = 0; i < faces.size(); ++i) {
+        total += area_[faces[i]];
+        if (fits[i]) in += area_[faces[i]];
+      }
     }
     return total > 0 ? in / total : 0;
   }
 
   // Whether faces covering at least inlier_fraction of the area fit `fit`;
   // stops at the first face that makes that impossible (most merge
-  // candidates fail within a few faces).
+  // candidates fail within a few faces). Past the first kParallelFaces
+  // faces, blocks of as many are tested in parallel.
   bool MostlyFits(const std::vector<int32_t>& faces, const PrimitiveFit& fit) const {
     double total = 0;
     for (int32_t f : faces) total += area_[f];
     const double budget = (1 - options_.inlier_fraction) * total;
     double misfit = 0;
-    for (int32_t f : faces) {
-      if (Fits(f, fit)) continue;
-      misfit += area_[f];
+    const size_t serial_end = std::min(faces.size(), kParallelFaces);
+    for (size_t i = 0; i < serial_end; ++i) {
+      if (Fits(faces[i], fit)) continue;
+      misfit += area_[faces[i]];
       if (misfit > budget) return false;
+    }
+    std::vector<uint8_t> fits;
+    for (size_t begin = serial_end; begin < faces.size(); begin += kParallelFaces) {
+      const size_t end = std::min(faces.size(), begin + kParallelFaces);
+      if (!TestFaces(faces, begin, end, fit, &fits)) return false;
+      for (size_t i = begin; i < end; ++i) {
+        if (fits[i - begin]) continue;
+        misfit += area_[faces[i]];
+        if (misfit > budget) return false;
+      }
     }
     return total > 0;
   }
@@ -282,19 +385,43 @@ class Refiner {
     if (static_cast<int32_t>(faces.size()) < kMinFacesToFit) return std::nullopt;
     const FitSample sample = Sample(faces);
     for (int level = min_level; level <= max_level; ++level) {
-      std::vector<PrimitiveFit> fits;
+      std::vector<PrimitiveType> types;
       for (PrimitiveType type : kAllTypes) {
-        if (Level(type) != level) continue;
-        absl::StatusOr<PrimitiveFit> fit = FitPrimitive(sample, type);
-        if (fit.ok()) fits.push_back(*std::move(fit));
+        if (Level(type) == level) types.push_back(type);
       }
-      if (std::optional<PrimitiveFit> chosen = ChooseFit(faces, fits)) return chosen;
+      if (std::optional<PrimitiveFit> chosen = ChooseFit(faces, FitEach(sample, types))) {
+        return chosen;
+      }
     }
     return std::nullopt;
   }
 
+  // Runs task(i) for i in [0, weights.size()), in parallel, deterministic
+  // whatever the thread count as long as task(i) only writes slot i.
+  // ParallelFor splits an index range with a grain of 256, too coarse for a
+  // few hundred regions of very different sizes; so it runs over the total
+  // weight (faces), and each task is done by the range holding its start.
+  absl::Status ForEachWeighted(const std::vector<int64_t>& weights,
+                               const std::function<void(int32_t)>& task) const {
+    std::vector<int64_t> start(weights.size() + 1, 0);
+    for (size_t i = 0; i < weights.size(); ++i) {
+      start[i + 1] = start[i] + std::max<int64_t>(weights[i], 1);
+    }
+    return ParallelFor(
+        start.back(), cancel_only_, Stage::kPatches,
+        [&](int64_t begin, int64_t end) {
+          size_t i = std::lower_bound(start.begin(), start.end() - 1, begin) - start.begin();
+          for (; i < weights.size() && start[i] < end; ++i) {
+            if (Cancelled()) return;  // ParallelFor returns the status
+            task(static_cast<int32_t>(i));
+          }
+        },
+        1);
+  }
+
   int32_t AddRegion(std::vector<int32_t> faces, std::optional<PrimitiveFit> fit) {
     const int32_t id = static_cast<int32_t>(regions_.size());
+    // The faces are unassigned, and a new id names a new face set.
     for (int32_t f : faces) face_region_[f] = id;
     regions_.push_back(Region{std::move(faces), std::move(fit), true, false});
     return id;
@@ -346,7 +473,7 @@ class Refiner {
   void Absorb(int32_t into, int32_t from) {
     for (int32_t f : regions_[from].faces) {
       if (face_region_[f] == from) {
-        face_region_[f] = into;
+        Assign(f, into);
         regions_[into].faces.push_back(f);
       }
     }
@@ -388,19 +515,27 @@ class Refiner {
           // (a fit on a short stretch of a narrow strip can drift).
           union_fit = regions_[small].fit;
           merge = true;
-        } else if (fa.size() + fb.size() <= kMaxUnionFaces && SmoothJoin(a, b)) {
-          std::vector<int32_t> both = fa;
-          both.insert(both.end(), fb.begin(), fb.end());
-          std::sort(both.begin(), both.end());
+        } else if (fa.size() + fb.size() <= kMaxUnionFaces) {
           // The union may need the richer of the two types, or (noisy
           // fragments of one curved surface, each taken for a plane) one
           // level more when both are small.
           int max_level = std::max(Level(ra.fit->type), Level(rb.fit->type));
-          if (both.size() <= 2000) max_level = std::min(3, max_level + 1);
-          union_fit = FitAndChoose(both, 0, max_level);
-          // Each side must fit the union's primitive on its own, or a large
-          // region would swallow a small one of another shape.
-          merge = union_fit.has_value() && MostlyFits(fa, *union_fit) && MostlyFits(fb, *union_fit);
+          if (fa.size() + fb.size() <= 2000) max_level = std::min(3, max_level + 1);
+          auto [test, untested] =
+              union_tests_.try_emplace(UnionKey{a, ra.version, b, rb.version, max_level});
+          if (untested && SmoothJoin(a, b)) {
+            std::vector<int32_t> both = fa;
+            both.insert(both.end(), fb.begin(), fb.end());
+            std::sort(both.begin(), both.end());
+            std::optional<PrimitiveFit> both_fit = FitAndChoose(both, 0, max_level);
+            // Each side must fit the union's primitive on its own, or a
+            // large region would swallow a small one of another shape.
+            if (both_fit && MostlyFits(fa, *both_fit) && MostlyFits(fb, *both_fit)) {
+              test->second = std::move(both_fit);
+            }
+          }
+          union_fit = test->second;
+          merge = union_fit.has_value();
         }
         if (!merge) continue;
         const int32_t keep = std::min(a, b), gone = std::max(a, b);
@@ -475,13 +610,11 @@ class Refiner {
         strip[f] = !regions_[r].fit || !Fits(static_cast<int32_t>(f), *regions_[r].fit);
       }
     };
-    RunContext cancel_only;
-    cancel_only.cancel = context_.cancel;
-    if (!ParallelFor(num_faces_, cancel_only, Stage::kPatches, test_range, 1).ok()) return;
+    if (!ParallelFor(num_faces_, cancel_only_, Stage::kPatches, test_range, 1).ok()) return;
     for (int32_t f = 0; f < num_faces_; ++f) {
       if (!strip[f]) continue;
       const int32_t r = face_region_[f];
-      face_region_[f] = kUnassigned;  // unfitted regions are re-split later
+      Assign(f, kUnassigned);  // unfitted regions are re-split later
       regions_[r].stale = true;
     }
     for (Region& region : regions_) {
@@ -495,7 +628,37 @@ class Refiner {
   // Best-fit-first growth of the fitted regions into unassigned faces.
   void Grow() {
     using Entry = std::tuple<double, int32_t, int32_t>;  // residual, face, region
-    std::priority_queue<Entry, std::vector<Entry>, std::greater<Entry>> queue;
+    constexpr Entry kNone{kInfinity, -1, -1};
+    // The queue's first entries: every unassigned face, with its residual
+    // against each fitted region it borders (once per shared edge), found in
+    // parallel. Entries pop in (residual, face, region) order whatever the
+    // order they were pushed in.
+    std::vector<int32_t> open;
+    for (int32_t f = 0; f < num_faces_; ++f) {
+      if (face_region_[f] == kUnassigned) open.push_back(f);
+    }
+    std::vector<Entry> entries(3 * open.size(), kNone);
+    auto seed_range = [&](int64_t begin, int64_t end) {
+      for (int64_t i = begin; i < end; ++i) {
+        const int32_t g = open[i];
+        for (int k = 0; k < 3; ++k) {
+          const int32_t f = graph_.Neighbour(g, k);
+          if (f < 0) continue;
+          const int32_t r = face_region_[f];
+          if (r < 0 || !regions_[r].fit) continue;
+          const double residual = Residual(g, *regions_[r].fit);
+          if (residual <= 1.0) entries[3 * i + k] = Entry(residual, g, r);
+        }
+      }
+    };
+    if (!ParallelFor(static_cast<int64_t>(open.size()), cancel_only_, Stage::kPatches, seed_range,
+                     1)
+             .ok()) {
+      return;
+    }
+    entries.erase(std::remove(entries.begin(), entries.end(), kNone), entries.end());
+    std::priority_queue<Entry, std::vector<Entry>, std::greater<Entry>> queue(
+        std::greater<Entry>(), std::move(entries));
     auto offer = [&](int32_t f) {
       for (int k = 0; k < 3; ++k) {
         const int32_t g = graph_.Neighbour(f, k);
@@ -505,17 +668,13 @@ class Refiner {
         if (residual <= 1.0) queue.emplace(residual, g, r);
       }
     };
-    for (int32_t f = 0; f < num_faces_; ++f) {
-      const int32_t r = face_region_[f];
-      if (r >= 0 && regions_[r].fit) offer(f);
-    }
     int64_t popped = 0;
     while (!queue.empty()) {
       if (++popped % 4096 == 0 && Cancelled()) return;
       const auto [residual, f, r] = queue.top();
       queue.pop();
       if (face_region_[f] != kUnassigned) continue;
-      face_region_[f] = r;
+      Assign(f, r);
       regions_[r].faces.push_back(f);
       offer(f);
     }
@@ -524,10 +683,13 @@ class Refiner {
   // A face on the boundary of two fitted regions moves to the one it fits
   // clearly better. Two passes; a face moves at most once per pass.
   void ExchangeBoundaryFaces() {
-    for (int pass = 0; pass < 2; ++pass) {
-      std::vector<std::pair<int32_t, int32_t>> moves;
-      for (int32_t f = 0; f < num_faces_; ++f) {
-        if (f % 4096 == 0 && Cancelled()) return;
+    // The moves of a pass are decided on the regions as they were before it:
+    // in parallel, applied after.
+    std::vector<int32_t> target(num_faces_);
+    auto decide_range = [&](int64_t begin, int64_t end) {
+      for (int64_t i = begin; i < end; ++i) {
+        const int32_t f = static_cast<int32_t>(i);
+        target[f] = -1;
         const int32_t r = face_region_[f];
         if (r < 0 || !regions_[r].fit) continue;
         double own = -1;
@@ -545,14 +707,19 @@ class Refiner {
             best = s;
           }
         }
-        if (best != r && best_residual <= 1.0 && best_residual < 0.5 * own) {
-          moves.emplace_back(f, best);
-        }
+        if (best != r && best_residual <= 1.0 && best_residual < 0.5 * own) target[f] = best;
+      }
+    };
+    for (int pass = 0; pass < 2; ++pass) {
+      if (!ParallelFor(num_faces_, cancel_only_, Stage::kPatches, decide_range, 1).ok()) return;
+      std::vector<std::pair<int32_t, int32_t>> moves;
+      for (int32_t f = 0; f < num_faces_; ++f) {
+        if (target[f] >= 0) moves.emplace_back(f, target[f]);
       }
       if (moves.empty()) break;
       for (const auto& [f, s] : moves) {
         regions_[face_region_[f]].stale = true;
-        face_region_[f] = s;
+        Assign(f, s);
         regions_[s].faces.push_back(f);
       }
     }
@@ -616,17 +783,34 @@ class Refiner {
   // ones (returned count) grow in the next round; on the final round the
   // unfitted ones stay as free-form regions, before that they wait.
   int FitLeftovers(bool final_round) {
-    std::vector<int32_t> labels(num_faces_);
-    for (int32_t f = 0; f < num_faces_; ++f) labels[f] = face_region_[f] == kUnassigned ? 0 : 1;
-    const Components parts = LabelComponents(graph_, labels);
-    std::vector<std::vector<int32_t>> leftovers(parts.count);
+    // The components, numbered by lowest face (as LabelComponents numbers
+    // them), each ascending; found by a search of the unassigned faces only.
+    std::vector<int32_t> component(num_faces_, -1);
+    std::vector<int32_t> stack;
+    int32_t count = 0;
+    for (int32_t seed = 0; seed < num_faces_; ++seed) {
+      if (face_region_[seed] != kUnassigned || component[seed] >= 0) continue;
+      component[seed] = count;
+      stack.push_back(seed);
+      while (!stack.empty()) {
+        const int32_t f = stack.back();
+        stack.pop_back();
+        for (int k = 0; k < 3; ++k) {
+          const int32_t g = graph_.Neighbour(f, k);
+          if (g < 0 || face_region_[g] != kUnassigned || component[g] >= 0) continue;
+          component[g] = count;
+          stack.push_back(g);
+        }
+      }
+      ++count;
+    }
+    std::vector<std::vector<int32_t>> leftovers(count);
     for (int32_t f = 0; f < num_faces_; ++f) {
-      if (face_region_[f] == kUnassigned) leftovers[parts.face_component[f]].push_back(f);
+      if (component[f] >= 0) leftovers[component[f]].push_back(f);
     }
     int added = 0;
     for (std::vector<int32_t>& faces : leftovers) {
       if (Cancelled()) return added;
-      if (faces.empty()) continue;
       std::vector<std::pair<std::vector<int32_t>, std::optional<PrimitiveFit>>> pieces;
       SplitAndFit(std::move(faces), 0, &pieces);
       for (auto& [piece, fit] : pieces) {
@@ -704,10 +888,10 @@ class Refiner {
       out.regions[p].faces.push_back(f);
       source[p] = face_region_[f];
     }
-    for (int32_t p = 0; p < pieces.count; ++p) {
-      if (p % 64 == 0) {
-        if (absl::Status s = context_.Check(Stage::kPatches); !s.ok()) return s;
-      }
+    // Each region is refitted on its own: in parallel.
+    std::vector<int64_t> region_faces(pieces.count);
+    for (int32_t p = 0; p < pieces.count; ++p) region_faces[p] = out.regions[p].faces.size();
+    BLENDSEG_RETURN_IF_ERROR(ForEachWeighted(region_faces, [&](int32_t p) {
       FittedRegion& region = out.regions[p];
       region.area = RegionArea(region.faces);
       double class_area[4] = {0, 0, 0, 0};
@@ -718,9 +902,12 @@ class Refiner {
       }
       region.majority = static_cast<InitialClass>(best);
       const std::optional<PrimitiveFit>& fit = regions_[source[p]].fit;
-      if (!fit) continue;
-      const PrimitiveType one[] = {fit->type};
-      std::vector<PrimitiveFit> refit = FitTypes(region.faces, one);
+      if (!fit) return;
+      // One sample for the refit and the torus alternative.
+      const FitSample sample = static_cast<int32_t>(region.faces.size()) >= kMinFacesToFit
+                                   ? Sample(region.faces)
+                                   : FitSample();
+      std::vector<PrimitiveFit> refit = FitEach(sample, {fit->type});
       region.fit = !refit.empty() && InlierAreaFraction(region.faces, refit[0]) >=
                                          InlierAreaFraction(region.faces, *fit)
                        ? refit[0]
@@ -732,8 +919,7 @@ class Refiner {
       if ((region.fit->type == PrimitiveType::kSphere ||
            region.fit->type == PrimitiveType::kCylinder) &&
           region.fit->rms > 0.1 * tolerance_) {
-        const PrimitiveType torus[] = {PrimitiveType::kTorus};
-        std::vector<PrimitiveFit> alternative = FitTypes(region.faces, torus);
+        std::vector<PrimitiveFit> alternative = FitEach(sample, {PrimitiveType::kTorus});
         if (!alternative.empty() && alternative[0].rms < region.fit->rms / 3 &&
             InlierAreaFraction(region.faces, alternative[0]) >=
                 InlierAreaFraction(region.faces, *region.fit)) {
@@ -749,7 +935,7 @@ class Refiner {
       }
       region.fit->rms = d.empty() ? 0 : std::sqrt(sum2 / d.size());
       region.fit->max = worst;
-    }
+    }));
     return out;
   }
 
@@ -760,6 +946,7 @@ class Refiner {
   const std::vector<InitialClass>& face_class_;
   const FitRegionOptions& options_;
   const RunContext& context_;
+  RunContext cancel_only_;  // for ParallelFor: cancellation, no progress
   const int32_t num_faces_;
   std::vector<Vec3> normal_, centroid_;
   std::vector<double> area_;
@@ -771,8 +958,14 @@ class Refiner {
   }
   mutable tbb::enumerable_thread_specific<Scratch> scratch_;
   std::vector<int32_t> face_seen_;  // FacesOf scratch, -1 between calls
+  // Outcomes of MergeCompatibleNeighbours' union test: a pair that fails it
+  // is tested again in the next pass and the next call while neither side
+  // changes. Key: the two regions' ids and versions, in the order tested, and
+  // the highest level fitted; value: the union's primitive when they merge.
+  using UnionKey = std::tuple<int32_t, int64_t, int32_t, int64_t, int>;
+  absl::flat_hash_map<UnionKey, std::optional<PrimitiveFit>> union_tests_;
   double diameter_ = 1, mean_edge_ = 1;
-  double noise_ = 0, tolerance_ = 0, normal_tolerance_ = 0;
+  double noise_ = 0, tolerance_ = 0, normal_tolerance_ = 0, cos_normal_tolerance_ = 1;
   std::vector<int32_t> face_region_;
   std::vector<Region> regions_;
 };
