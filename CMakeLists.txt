@@ -50,3 +50,10 @@ if(BLENDSEG_BUILD_TESTS)
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
 endif()
+
+# libFuzzer targets (clang; deploy/fuzz.sh). tests/fuzz guards against being
+# added twice when BLENDSEG_TEST_DIRS also lists it.
+option(BLENDSEG_BUILD_FUZZERS "Build the libFuzzer targets in tests/fuzz (clang only)" OFF)
+if(BLENDSEG_BUILD_FUZZERS)
+  add_subdirectory(tests/fuzz ${CMAKE_BINARY_DIR}/fuzz)
+endif()
