@@ -115,6 +115,118 @@ absl::StatusOr<std::string> Encode(const Mesh& mesh, const DracoEncodeOptions& o
   return std::string(buffer.data(), buffer.size());
 }
 
+
+// Draco's decoder sizes its tables from the counts a stream declares, before
+// it reads the data they describe: an 82-byte stream claiming a billion faces
+// makes it allocate and fill about 10 GB (found by tests/fuzz). So the counts
+// are read here first, by the bitstream specification (version 2.2, what
+// every Draco encoder since 1.4 writes; older versions, whose layouts differ,
+// are refused), and a mesh beyond kMaxDracoFaces is refused before decoding.
+constexpr uint64_t kMaxDracoFaces = 50'000'000;
+constexpr int kMaxMetadataDepth = 32;
+
+class HeaderReader {
+ public:
+  explicit HeaderReader(std::string_view bytes) : bytes_(bytes) {}
+  bool Byte(uint8_t* out) {
+    if (pos_ >= bytes_.size()) return false;
+    *out = static_cast<uint8_t>(bytes_[pos_++]);
+    return true;
+  }
+  bool Skip(size_t n) {
+    if (bytes_.size() - pos_ < n) return false;
+    pos_ += n;
+    return true;
+  }
+  // Draco's varUI32/varUI64: 7 bits per byte, low first.
+  bool Varint(uint64_t* out) {
+    *out = 0;
+    for (int shift = 0; shift < 64; shift += 7) {
+      uint8_t b = 0;
+      if (!Byte(&b)) return false;
+      *out |= static_cast<uint64_t>(b & 0x7f) << shift;
+      if ((b & 0x80) == 0) return true;
+    }
+    return false;
+  }
+
+ private:
+  std::string_view bytes_;
+  size_t pos_ = 0;
+};
+
+// Skips one metadata block: entries (name, value) and nested sub-metadata.
+bool SkipMetadata(HeaderReader* r, int depth) {
+  if (depth > kMaxMetadataDepth) return false;
+  uint64_t entries = 0;
+  if (!r->Varint(&entries)) return false;
+  for (uint64_t i = 0; i < entries; ++i) {
+    uint8_t size = 0;
+    if (!r->Byte(&size) || !r->Skip(size)) return false;  // name
+    if (!r->Byte(&size) || !r->Skip(size)) return false;  // value
+  }
+  uint64_t children = 0;
+  if (!r->Varint(&children)) return false;
+  for (uint64_t i = 0; i < children; ++i) {
+    uint8_t size = 0;
+    if (!r->Byte(&size) || !r->Skip(size)) return false;
+    if (!SkipMetadata(r, depth + 1)) return false;
+  }
+  return true;
+}
+
+absl::Status CheckDeclaredCounts(std::string_view bytes) {
+  HeaderReader r(bytes);
+  if (!r.Skip(5)) return absl::InvalidArgumentError("not a Draco file (too short)");
+  uint8_t major = 0, minor = 0, encoder_type = 0, method = 0, flags_lo = 0, flags_hi = 0;
+  if (!r.Byte(&major) || !r.Byte(&minor) || !r.Byte(&encoder_type) || !r.Byte(&method) ||
+      !r.Byte(&flags_lo) || !r.Byte(&flags_hi)) {
+    return absl::InvalidArgumentError("Draco: truncated header");
+  }
+  if (major != draco::kDracoMeshBitstreamVersionMajor ||
+      minor != draco::kDracoMeshBitstreamVersionMinor) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "Draco bitstream version ", int{major}, ".", int{minor}, " is not accepted (",
+        int{draco::kDracoMeshBitstreamVersionMajor}, ".",
+        int{draco::kDracoMeshBitstreamVersionMinor}, " is: re-encode with Draco 1.4 or newer)"));
+  }
+  const uint16_t flags = static_cast<uint16_t>(flags_lo | (flags_hi << 8));
+  if (flags & METADATA_FLAG_MASK) {
+    uint64_t attribute_metadata = 0;
+    if (!r.Varint(&attribute_metadata)) return absl::InvalidArgumentError("Draco: truncated metadata");
+    for (uint64_t i = 0; i < attribute_metadata; ++i) {
+      uint64_t attribute_id = 0;
+      if (!r.Varint(&attribute_id) || !SkipMetadata(&r, 0)) {
+        return absl::InvalidArgumentError("Draco: truncated or too deeply nested metadata");
+      }
+    }
+    if (!SkipMetadata(&r, 0)) {
+      return absl::InvalidArgumentError("Draco: truncated or too deeply nested metadata");
+    }
+  }
+  if (encoder_type != draco::TRIANGULAR_MESH) return absl::OkStatus();  // refused by the caller
+  uint64_t faces = 0, vertices = 0;
+  if (method == draco::MESH_SEQUENTIAL_ENCODING) {
+    if (!r.Varint(&faces) || !r.Varint(&vertices)) {
+      return absl::InvalidArgumentError("Draco: truncated connectivity header");
+    }
+  } else if (method == draco::MESH_EDGEBREAKER_ENCODING) {
+    uint8_t traversal = 0;
+    if (!r.Byte(&traversal) || !r.Varint(&vertices) || !r.Varint(&faces)) {
+      return absl::InvalidArgumentError("Draco: truncated connectivity header");
+    }
+  } else {
+    return absl::InvalidArgumentError(
+        absl::StrCat("Draco: unknown mesh encoding method ", int{method}));
+  }
+  if (faces > kMaxDracoFaces || vertices > 3 * kMaxDracoFaces) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "Draco stream declares ", faces, " faces and ", vertices, " vertices; at most ",
+        kMaxDracoFaces, " faces are decoded"));
+  }
+  return absl::OkStatus();
+}
+
 absl::StatusOr<Mesh> Decode(std::string_view bytes) {
   if (bytes.empty()) return absl::InvalidArgumentError("Draco: the input is empty");
   draco::DecoderBuffer header_buffer;
@@ -132,6 +244,8 @@ absl::StatusOr<Mesh> Decode(std::string_view bytes) {
     return absl::InvalidArgumentError(
         absl::StrCat("Draco: unknown encoded geometry type ", static_cast<int>(type.value())));
   }
+
+  if (absl::Status s = CheckDeclaredCounts(bytes); !s.ok()) return s;
 
   draco::DecoderBuffer buffer;
   buffer.Init(bytes.data(), bytes.size());

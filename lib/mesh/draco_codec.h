@@ -36,8 +36,10 @@ absl::StatusOr<std::string> EncodeDraco(const Mesh& mesh, const DracoEncodeOptio
 // a message that says which): empty input, bytes that are not Draco ("not a
 // Draco file"), a Draco point cloud ("a point cloud, not a mesh"), a mesh
 // without a position attribute or with one that is not 3-component, a
-// truncated/corrupt stream. Corner indices are checked against the vertex
-// count.
+// truncated/corrupt stream, a bitstream version other than 2.2 (what Draco
+// 1.4 and newer write), a stream that declares more than 50 million faces
+// (checked before decoding: Draco sizes its tables from the declared counts).
+// Corner indices are checked against the vertex count.
 absl::StatusOr<Mesh> DecodeDraco(std::string_view bytes);
 
 }  // namespace blendseg

@@ -140,6 +140,64 @@ TEST(DracoCodecTest, EmptyInputIsInvalidArgument) {
   EXPECT_THAT(DecodeDraco(""), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("empty")));
 }
 
+// Varint as Draco writes it (7 bits per byte, low first).
+std::string Varint(uint64_t v) {
+  std::string out;
+  do {
+    uint8_t b = v & 0x7f;
+    v >>= 7;
+    if (v) b |= 0x80;
+    out.push_back(static_cast<char>(b));
+  } while (v);
+  return out;
+}
+
+// Reads a varint at `*pos` and moves past it.
+uint64_t ReadVarint(const std::string& s, size_t* pos) {
+  uint64_t v = 0;
+  for (int shift = 0;; shift += 7) {
+    const uint8_t b = static_cast<uint8_t>(s[(*pos)++]);
+    v |= static_cast<uint64_t>(b & 0x7f) << shift;
+    if (!(b & 0x80)) return v;
+  }
+}
+
+// A stream that claims far more faces than it holds is refused before
+// Draco allocates for them (an 82-byte fuzz input made it fill ~10 GB).
+TEST(DracoCodecTest, DeclaredCountsBeyondTheLimitAreRefusedBeforeDecoding) {
+  const Mesh mesh = ShuffledBumpyGrid();
+  for (const bool sequential : {true, false}) {
+    SCOPED_TRACE(sequential);
+    DracoEncodeOptions options;
+    options.preserve_order = sequential;
+    absl::StatusOr<std::string> bytes = EncodeDraco(mesh, options);
+    ASSERT_THAT(bytes, IsOk());
+    // Header: "DRACO", version 2.2, type, method, 2 flag bytes (no metadata).
+    size_t pos = 11;
+    if (!sequential) ++pos;  // edgebreaker traversal type
+    const size_t first = pos;
+    const uint64_t a = ReadVarint(*bytes, &pos);
+    const uint64_t b = ReadVarint(*bytes, &pos);
+    // Sequential: faces, points; edgebreaker: vertices, faces.
+    EXPECT_EQ(sequential ? a : b, mesh.num_faces());
+    const std::string huge = sequential ? Varint(2'000'000'000) + Varint(b)
+                                        : Varint(a) + Varint(2'000'000'000);
+    const std::string forged = bytes->substr(0, first) + huge + bytes->substr(pos);
+    EXPECT_THAT(DecodeDraco(forged),
+                StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("declares 2000000000 faces")));
+  }
+}
+
+TEST(DracoCodecTest, OldBitstreamVersionsAreRefused) {
+  absl::StatusOr<std::string> bytes = EncodeDraco(ShuffledBumpyGrid());
+  ASSERT_THAT(bytes, IsOk());
+  std::string old = *bytes;
+  old[5] = 1;
+  old[6] = 1;
+  EXPECT_THAT(DecodeDraco(old), StatusIs(absl::StatusCode::kInvalidArgument,
+                                         HasSubstr("bitstream version 1.1 is not accepted")));
+}
+
 TEST(DracoCodecTest, GarbageIsNotADracoFile) {
   EXPECT_THAT(DecodeDraco("this is certainly not a Draco stream"),
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("not a Draco file")));
