@@ -502,9 +502,13 @@ absl::Status MergeBlendPieces(const Mesh& mesh, const FaceGraph& graph,
     BLENDSEG_ASSIGN_OR_RETURN(std::optional<BallChain> chain_a, chain_of(ga));
     BLENDSEG_ASSIGN_OR_RETURN(std::optional<BallChain> chain_b, chain_of(gb));
     if (!chain_a || !chain_b) continue;
-    const BallChain start =
+    BallChain start =
         JoinChains(*chain_a, *chain_b, 2 * std::max(group_radius[ga], group_radius[gb]));
-    if (start.nodes.empty()) continue;
+    // An island inside a blend (a piece that fit a cylinder locally) does
+    // not join end to end: the larger side's trajectory is the start.
+    if (start.nodes.empty()) {
+      start = group_faces[ga].size() >= group_faces[gb].size() ? *chain_a : *chain_b;
+    }
     std::vector<int32_t> faces = group_faces[ga];
     faces.insert(faces.end(), group_faces[gb].begin(), group_faces[gb].end());
     std::sort(faces.begin(), faces.end());
