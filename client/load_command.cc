@@ -191,7 +191,7 @@ absl::StatusOr<LoadReport> RunLoad(const LoadOptions& options, std::ostream* log
   // One Client for every caller: the server admits calls, not connections,
   // and gRPC channels with the same target and arguments share one
   // connection (the global subchannel pool) anyway, so a Client per thread
-  // would look the same to the server. The stub is thread-safe; every call
+  // would look the same to the server. The generated gRPC stub is thread-safe; every call
   // has its own ClientContext (deadline, cancellation).
   absl::StatusOr<std::unique_ptr<Client>> connected = Client::Connect(options.connection);
   if (!connected.ok()) return connected.status();

@@ -8,14 +8,15 @@
 #include <utility>
 #include <vector>
 
+#include <Eigen/Geometry>
+
+#include "absl/container/flat_hash_map.h"
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 #include "blend_fitting/bspline.h"
 #include "common/parallel.h"
 #include "common/status_macros.h"
 #include "common/union_find.h"
-#include "absl/container/flat_hash_map.h"
-#include <Eigen/Geometry>
 
 namespace blendseg {
 namespace {

@@ -1,9 +1,10 @@
 // rolling_ball.h: the paper's rolling-ball fit of one blend (4.3.1, eq. 10-11).
 //
 // A rolling-ball blend is the surface swept by a ball of radius r whose
-// centre moves along a curve c(t). Given the blend's surface samples (face
-// centroids) and a first guess of c as a chain of nodes, the fit alternates
-// the two updates of eq. 10 until r stops changing:
+// centre moves along a curve c(t). Given the blend's surface samples (the
+// pipeline passes its vertices; the paper uses face centroids) and a first
+// guess of c as a chain of nodes, the fit iterates until r stops changing.
+// The paper alternates two updates (RollingBallOptions::alternate):
 //   r   <- the weighted mean distance of the samples to the trajectory;
 //   c_i <- the nodes that minimise
 //          E = sum_k w_k |dist(x_k, c) - r(x_k)| + beta2 * sum_i |c_i - (c_{i-1} + c_{i+1}) / 2|,
@@ -11,7 +12,8 @@
 // segment. Both sums are L1 as in the paper; each node update is one
 // Gauss-Newton step of the iteratively reweighted least-squares form of E (the
 // paper's eq. 11 linearises the same distance to a segment), so the data term
-// is robust to stray samples at the blend's borders.
+// is robust to stray samples at the blend's borders. By default r is an
+// unknown of that same step instead of a separate update (see `alternate`).
 //
 // With a variable radius (eq. 13's r(u_i) read backwards), r is one value per
 // node, linear along each segment, updated with the nodes in the same
