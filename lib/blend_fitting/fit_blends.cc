@@ -1,5 +1,6 @@
 #include "blend_fitting/fit_blends.h"
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -7,8 +8,6 @@
 #include <tuple>
 #include <utility>
 #include <vector>
-
-#include <Eigen/Geometry>
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/status/status.h"
@@ -156,7 +155,8 @@ BlendSection SectionOf(const RollingBallFit& fit, bool report_profile, double sp
   }
   if (report_profile) {
     const std::vector<double> t = NodeFractions(fit.chain);
-    for (size_t i = 0; i < t.size(); ++i) section.radius_profile.push_back({t[i], fit.node_radius[i]});
+    for (size_t i = 0; i < t.size(); ++i)
+      section.radius_profile.push_back({t[i], fit.node_radius[i]});
     // A closed chain's profile also ends where it began.
     if (fit.chain.closed) section.radius_profile.push_back({1.0, fit.node_radius.front()});
   }
@@ -253,15 +253,16 @@ absl::Status FitOneBlend(const Mesh& mesh, const std::vector<int32_t>& faces,
     KeepPrimitiveTrajectory(s, blend);
     return absl::OkStatus();
   }
-  if (start == BlendStart::kAuto) start = has_primitive ? BlendStart::kPrimitive : BlendStart::kOffset;
+  if (start == BlendStart::kAuto)
+    start = has_primitive ? BlendStart::kPrimitive : BlendStart::kOffset;
   double signed_radius = 0;
   std::vector<BallChain> chains;
   if (start == BlendStart::kOffset && merged_start.nodes.size() >= 2) {
     chains = {merged_start};
     signed_radius = SignedRadiusFromCurvature(s);
   } else {
-    BLENDSEG_ASSIGN_OR_RETURN(chains,
-                              StartChains(mesh, s, *blend, start, options, context, &signed_radius));
+    BLENDSEG_ASSIGN_OR_RETURN(
+        chains, StartChains(mesh, s, *blend, start, options, context, &signed_radius));
   }
   if (chains.empty()) return absl::OkStatus();
 
@@ -306,8 +307,8 @@ absl::Status FitOneBlend(const Mesh& mesh, const std::vector<int32_t>& faces,
     if (!fit.ok() || !(fit->radius > 0)) continue;
     double w = 0;
     for (double a : chain_weights[c]) w += a;
-    sections.push_back(SectionOf(*fit, ball.variable_radius && WantsProfile(*fit, options.profile_threshold),
-                                 s.mean_edge));
+    sections.push_back(SectionOf(
+        *fit, ball.variable_radius && WantsProfile(*fit, options.profile_threshold), s.mean_edge));
     section_weight.push_back(w);
     convergence.iterations = std::max(convergence.iterations, fit->iterations);
     convergence.energy += fit->energy;
@@ -343,7 +344,6 @@ absl::Status FitOneBlend(const Mesh& mesh, const std::vector<int32_t>& faces,
   return absl::OkStatus();
 }
 
-
 // A blend whose fitted cylinder or torus is a credible rolling ball: a
 // sphere corner, or a radius at most twice the patch's extent. Refinement
 // cuts a blend that fits no primitive (a variable-radius fillet) into
@@ -362,12 +362,9 @@ bool IsCredibleAnalyticBlend(const Mesh& mesh, const std::vector<int32_t>& faces
 // Fits one rolling ball with a variable radius to the faces from `start`
 // (from the offset start when `start` is empty: the fit of its only chain, or
 // none when it gives several).
-absl::StatusOr<std::optional<RollingBallFit>> FitPiece(const Mesh& mesh,
-                                                       const std::vector<int32_t>& faces,
-                                                       const FaceCurvature& curvature,
-                                                       const BallChain& start,
-                                                       const BlendFitOptions& options,
-                                                       const RunContext& context) {
+absl::StatusOr<std::optional<RollingBallFit>> FitPiece(
+    const Mesh& mesh, const std::vector<int32_t>& faces, const FaceCurvature& curvature,
+    const BallChain& start, const BlendFitOptions& options, const RunContext& context) {
   const BlendSamples s = GatherSamples(mesh, faces, curvature);
   const double r = SignedRadiusFromCurvature(s);
   if (r == 0 || faces.size() < 6) return std::optional<RollingBallFit>();
@@ -495,43 +492,43 @@ absl::Status MergeBlendPieces(const Mesh& mesh, const FaceGraph& graph,
   bool merged_any = false;
   constexpr int kMaxPasses = 4;
   for (int pass = 0, merged_in_pass = 1; pass < kMaxPasses && merged_in_pass > 0; ++pass) {
-  merged_in_pass = 0;
-  for (const auto& [negative_length, a, b] : pairs) {
-    BLENDSEG_RETURN_IF_ERROR(context.Check(Stage::kBlendFitting));
-    const int32_t ga = groups.Find(a), gb = groups.Find(b);
-    if (ga == gb || !(group_has_piece[ga] || group_has_piece[gb])) continue;
-    BLENDSEG_ASSIGN_OR_RETURN(std::optional<BallChain> chain_a, chain_of(ga));
-    BLENDSEG_ASSIGN_OR_RETURN(std::optional<BallChain> chain_b, chain_of(gb));
-    if (!chain_a || !chain_b) continue;
-    BallChain start =
-        JoinChains(*chain_a, *chain_b, 2 * std::max(group_radius[ga], group_radius[gb]));
-    // An island inside a blend (a piece that fit a cylinder locally) does
-    // not join end to end: the larger side's trajectory is the start.
-    if (start.nodes.empty()) {
-      start = group_faces[ga].size() >= group_faces[gb].size() ? *chain_a : *chain_b;
+    merged_in_pass = 0;
+    for (const auto& [negative_length, a, b] : pairs) {
+      BLENDSEG_RETURN_IF_ERROR(context.Check(Stage::kBlendFitting));
+      const int32_t ga = groups.Find(a), gb = groups.Find(b);
+      if (ga == gb || !(group_has_piece[ga] || group_has_piece[gb])) continue;
+      BLENDSEG_ASSIGN_OR_RETURN(std::optional<BallChain> chain_a, chain_of(ga));
+      BLENDSEG_ASSIGN_OR_RETURN(std::optional<BallChain> chain_b, chain_of(gb));
+      if (!chain_a || !chain_b) continue;
+      BallChain start =
+          JoinChains(*chain_a, *chain_b, 2 * std::max(group_radius[ga], group_radius[gb]));
+      // An island inside a blend (a piece that fit a cylinder locally) does
+      // not join end to end: the larger side's trajectory is the start.
+      if (start.nodes.empty()) {
+        start = group_faces[ga].size() >= group_faces[gb].size() ? *chain_a : *chain_b;
+      }
+      std::vector<int32_t> faces = group_faces[ga];
+      faces.insert(faces.end(), group_faces[gb].begin(), group_faces[gb].end());
+      std::sort(faces.begin(), faces.end());
+      BLENDSEG_ASSIGN_OR_RETURN(std::optional<RollingBallFit> fit,
+                                FitPiece(mesh, faces, curvature, start, options, context));
+      // The polyline-and-linear-radius model of a variable blend itself misses
+      // the surface by a few thousandths of r, which the noise tolerance of a
+      // clean mesh does not allow for.
+      if (!fit || !(fit->radius > 0) ||
+          fit->rms_residual > std::max(tolerance, kMergeRelativeRms * fit->radius)) {
+        continue;
+      }
+      groups.Union(ga, gb);
+      const int32_t root = groups.Find(ga);
+      group_faces[root] = std::move(faces);
+      group_faces[root == ga ? gb : ga].clear();
+      group_has_piece[root] = 1;
+      group_chain[root] = fit->chain;
+      group_radius[root] = fit->radius;
+      merged_any = true;
+      ++merged_in_pass;
     }
-    std::vector<int32_t> faces = group_faces[ga];
-    faces.insert(faces.end(), group_faces[gb].begin(), group_faces[gb].end());
-    std::sort(faces.begin(), faces.end());
-    BLENDSEG_ASSIGN_OR_RETURN(std::optional<RollingBallFit> fit,
-                              FitPiece(mesh, faces, curvature, start, options, context));
-    // The polyline-and-linear-radius model of a variable blend itself misses
-    // the surface by a few thousandths of r, which the noise tolerance of a
-    // clean mesh does not allow for.
-    if (!fit || !(fit->radius > 0) ||
-        fit->rms_residual > std::max(tolerance, kMergeRelativeRms * fit->radius)) {
-      continue;
-    }
-    groups.Union(ga, gb);
-    const int32_t root = groups.Find(ga);
-    group_faces[root] = std::move(faces);
-    group_faces[root == ga ? gb : ga].clear();
-    group_has_piece[root] = 1;
-    group_chain[root] = fit->chain;
-    group_radius[root] = fit->radius;
-    merged_any = true;
-    ++merged_in_pass;
-  }
   }
   if (!merged_any) return absl::OkStatus();
 
@@ -610,7 +607,8 @@ absl::Status FitBlends(const Mesh& mesh, const FaceGraph& graph, const FaceCurva
                        std::vector<Patch>* patches) {
   BLENDSEG_RETURN_IF_ERROR(ValidateBlendFitOptions(options));
   if (face_patch->size() != mesh.faces.size() || curvature.k1.size() != mesh.faces.size()) {
-    return absl::InvalidArgumentError("blend fitting: face_patch or curvature size differs from the mesh");
+    return absl::InvalidArgumentError(
+        "blend fitting: face_patch or curvature size differs from the mesh");
   }
   for (size_t f = 0; f < face_patch->size(); ++f) {
     const int32_t p = (*face_patch)[f];

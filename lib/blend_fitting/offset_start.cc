@@ -59,7 +59,8 @@ std::vector<Vector3d> CoverByNodes(const std::vector<Vector3d>& points, double s
   const double spacing2 = spacing * spacing;
   for (const Vector3d& p : points) {
     bool covered = false;
-    grid.ForNear(p, [&](int32_t id) { covered = covered || (nodes[id] - p).squaredNorm() <= spacing2; });
+    grid.ForNear(
+        p, [&](int32_t id) { covered = covered || (nodes[id] - p).squaredNorm() <= spacing2; });
     if (!covered) {
       grid.Insert(p, static_cast<int32_t>(nodes.size()));
       nodes.push_back(p);

@@ -1,13 +1,12 @@
 #include "blend_fitting/rolling_ball.h"
 
+#include <Eigen/Sparse>
+#include <Eigen/SparseCholesky>
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <utility>
 #include <vector>
-
-#include <Eigen/Sparse>
-#include <Eigen/SparseCholesky>
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
@@ -131,7 +130,8 @@ void ProjectAll(const std::vector<Vector3d>& samples, const BallChain& chain, bo
 }
 
 // The weighted mean sample distance (the paper's radius update).
-double MeanDistance(const std::vector<double>& weights, const std::vector<Projection>& projections) {
+double MeanDistance(const std::vector<double>& weights,
+                    const std::vector<Projection>& projections) {
   double sum = 0, sum_w = 0;
   for (size_t k = 0; k < projections.size(); ++k) {
     sum += weights[k] * projections[k].distance;
@@ -264,8 +264,7 @@ void KeepNormalComponent(const BallChain& chain, std::vector<Vector3d>* node_ste
   const int m = static_cast<int>(chain.nodes.size());
   for (int i = 0; i < m; ++i) {
     if (!chain.closed && (i == 0 || i == m - 1)) continue;
-    const Vector3d tangent =
-        chain.nodes[(i + 1) % m] - chain.nodes[(i + m - 1) % m];
+    const Vector3d tangent = chain.nodes[(i + 1) % m] - chain.nodes[(i + m - 1) % m];
     const double len = tangent.norm();
     if (len <= 0) continue;
     const Vector3d t = tangent / len;
@@ -352,8 +351,8 @@ absl::StatusOr<RollingBallFit> FitRollingBall(const std::vector<Vector3d>& sampl
                                               const RunContext& context) {
   const int m = static_cast<int>(start.nodes.size());
   if (m < 2 || (start.closed && m < 3)) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "rolling-ball fit: the start trajectory has ", m, " nodes (an open one needs 2, a closed one 3)"));
+    return absl::InvalidArgumentError(absl::StrCat("rolling-ball fit: the start trajectory has ", m,
+                                                   " nodes (an open one needs 2, a closed one 3)"));
   }
   if (samples.size() < 3) {
     return absl::InvalidArgumentError(
