@@ -72,9 +72,20 @@ target_link_libraries(blendseg_blend_fitting PUBLIC blendseg_patches blendseg_cu
                       blendseg_mesh absl::flat_hash_map
                       PRIVATE CGAL::CGAL CGAL::Eigen3_support TBB::tbb)
 
+# Stage 6: blend editing.
+add_library(blendseg_editing STATIC
+  editing/ball_sweep.cc
+  editing/edit_blends.cc
+  editing/edit_targets.cc
+  editing/new_trajectory.cc
+  editing/support_surface.cc)
+target_link_libraries(blendseg_editing PUBLIC blendseg_fitting blendseg_patches blendseg_mesh blendseg_common
+                      PRIVATE CGAL::CGAL TBB::tbb)
+
 add_library(blendseg_pipeline STATIC
+  pipeline/edit.cc
   pipeline/segment.cc)
-target_link_libraries(blendseg_pipeline PUBLIC blendseg_blend_fitting blendseg_refinement blendseg_superfacet_labelling
+target_link_libraries(blendseg_pipeline PUBLIC blendseg_editing blendseg_blend_fitting blendseg_refinement blendseg_superfacet_labelling
                       blendseg_superfacets blendseg_fitting blendseg_patches blendseg_labelling
                       blendseg_curvature blendseg_mesh)
 

@@ -21,7 +21,7 @@ endfunction()
 
 # Test folders to build; a developer can narrow it, e.g.
 # -DBLENDSEG_TEST_DIRS="curvature;labelling".
-set(BLENDSEG_TEST_DIRS mesh curvature labelling superfacets fitting blend_fitting pipeline server client accuracy
+set(BLENDSEG_TEST_DIRS mesh curvature labelling superfacets fitting blend_fitting editing pipeline server client accuracy
     deploy fuzz
     CACHE STRING "Test folders to build")
 foreach(dir IN LISTS BLENDSEG_TEST_DIRS)
