@@ -25,6 +25,7 @@
 #include <CGAL/Polygon_mesh_processing/self_intersections.h>
 #include <CGAL/Surface_mesh.h>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "editing/ball_sweep.h"
 #include "editing/edit_targets.h"
@@ -60,6 +61,24 @@ class Editor {
          const RunContext& context)
       : scene_(scene), mesh_(*scene.mesh), spec_(spec), options_(options), context_(context) {}
 
+  // Where a blend ends on a face, the zone's re-triangulation can fold
+  // (the face's border and the new blend end meet in one point that
+  // several triangles reach); such edits are refused rather than returned
+  // broken. The message names the first such blend.
+  absl::Status EndFaceLimitation(const absl::Status& status) const {
+    for (const EditTarget& t : scene_.targets) {
+      for (const TrajectoryEnd& end : t.ends) {
+        if (end.kind == TrajectoryEnd::Kind::kOnFace) {
+          return absl::UnimplementedError(absl::StrCat(
+              DescribeTarget(t), " ends on face patch ", end.third->patch_id,
+              "; re-triangulating a blend end on a face is not reliable yet and this edit failed "
+              "its checks there (", status.message(), "), so nothing was changed"));
+        }
+      }
+    }
+    return status;
+  }
+
   absl::StatusOr<EditResult> Run() {
     StageTimer timer(context_, Stage::kEdit, &result_.timings);
     absl::Status status = SolveTrajectories();
@@ -72,6 +91,11 @@ class Editor {
     if (status.ok()) status = Remesh();
     if (status.ok()) status = context_.Check(Stage::kEdit);
     if (status.ok()) status = Assemble();
+    if (status.code() == absl::StatusCode::kInternal ||
+        (status.code() == absl::StatusCode::kFailedPrecondition &&
+         absl::StrContains(status.message(), "intersect itself"))) {
+      return EndFaceLimitation(status);
+    }
     if (!status.ok()) return status;
     timer.Finish(absl::StrCat("edited ", result_.blends.size(), " blends, ",
                               result_.statistics.zone_faces_in, " faces re-triangulated"));
@@ -551,31 +575,55 @@ class Editor {
   // Where an input vertex goes. Faces outside the zone count for the border
   // check (a vertex next to an untouched face of another patch stays).
   Eigen::Vector3d TargetOfOriginal(int32_t v, bool border) const {
-    const std::vector<int32_t>& face_patch = *scene_.face_patch;
     const Eigen::Vector3d& p = mesh_.positions[v];
-    std::vector<int32_t> ends;
-    bool other = false;
+    bool stays = false;
+    const std::vector<int32_t> labels = LabelsOfOriginal(v, p, border, &stays);
+    if (stays) return p;
+    bool end_only = true;
+    for (int32_t l : labels) end_only = end_only && IsEndFace(l);
+    if (end_only) {
+      // Inside an end face: moved with the profile later (see MoveZone).
+      return labels.size() == 1 ? SurfaceOf(labels[0])->Project(p) : ProjectOntoLabels(p, labels);
+    }
+    return ProjectOntoLabels(p, labels);
+  }
+
+  // The pieces an input vertex lies on when it sits at x: the end faces
+  // of its faces, and either the ball arc or corner whose wedge holds x, or
+  // the supports its own faces belong to (a vertex of a support stays on
+  // it unless a ball swallows it), or for a vertex of an old blend the
+  // support the new surface has there. `stays` is set for a vertex next to
+  // a patch the edit does not change.
+  std::vector<int32_t> LabelsOfOriginal(int32_t v, const Eigen::Vector3d& x, bool border,
+                                        bool* stays) const {
+    const std::vector<int32_t>& face_patch = *scene_.face_patch;
+    std::vector<int32_t> ends, own;
+    bool moving = false;
+    *stays = false;
     for (int32_t f : vertex_faces_[v]) {
       if (!border && !in_zone_[f]) continue;
       const int32_t patch = face_patch[f];
       if (IsEndFace(patch)) {
-        if (std::find(ends.begin(), ends.end(), patch) == ends.end()) ends.push_back(patch);
+        AddLabel(&ends, patch);
+      } else if (IsSupport(patch)) {
+        AddLabel(&own, patch);
+        moving = true;
       } else if (IsAllowedInZone(patch)) {
-        other = true;
+        moving = true;
       } else {
-        return p;
+        *stays = true;
+        return {};
       }
     }
-    if (!other) {
-      // Inside an end face: moved with the profile later (see MoveZone).
-      return ends.size() == 1 ? SurfaceOf(ends[0])->Project(p) : ProjectOntoLabels(p, ends);
-    }
     std::vector<int32_t> labels = ends;
-    labels.push_back(PieceAt(p));
-    Eigen::Vector3d x = ProjectOntoLabels(p, labels);
-    // Re-classify on the new surface (a point moved onto the arc).
-    if (ends.empty()) x = ProjectOntoLabels(x, {PieceAt(x)});
-    return x;
+    if (!moving) return labels;
+    const int32_t geometric = PieceAt(x);
+    if (IsBlendLabel(geometric) || IsCornerLabel(geometric) || own.empty()) {
+      AddLabel(&labels, geometric);
+    } else {
+      for (int32_t l : own) AddLabel(&labels, l);
+    }
+    return labels;
   }
 
   // --- 3. the zone -----------------------------------------------------------
@@ -717,17 +765,8 @@ class Editor {
     labels_.assign(nv, {});
     for (size_t v = 0; v < nv; ++v) {
       if (!in_zone_vertex_[v]) continue;
-      bool other = false;
-      for (int32_t f : vertex_faces_[v]) {
-        if (!in_zone_[f]) continue;
-        const int32_t patch = face_patch[f];
-        if (IsEndFace(patch)) {
-          AddLabel(&labels_[v], patch);
-        } else {
-          other = true;
-        }
-      }
-      if (other) AddLabel(&labels_[v], PieceAt(positions_[v]));
+      bool stays = false;
+      labels_[v] = LabelsOfOriginal(static_cast<int32_t>(v), positions_[v], false, &stays);
     }
     SnapToSpecialPoints();
     // The zone's triangles, refined where an edge spans more than one
@@ -773,7 +812,10 @@ class Editor {
       if (s.closed) continue;
       for (int e = 0; e < 2; ++e) {
         const TrajectoryEnd& end = scene_.targets[i].ends[e];
-        if (end.kind == TrajectoryEnd::Kind::kFree) continue;
+        // Only corners: where a blend ends at a face, the border point on
+        // the face's profile comes from the cut of the one profile edge that
+        // crosses it (moving a vertex there could jump its neighbours).
+        if (end.kind != TrajectoryEnd::Kind::kCorner) continue;
         const Eigen::Vector3d& c = e == 0 ? s.nodes.front() : s.nodes.back();
         const double r = e == 0 ? s.radii.front() : s.radii.back();
         const int32_t blend = corner_of_end_[i][e] >= 0 ? CornerLabel(corner_of_end_[i][e]) : -1;
@@ -1235,14 +1277,9 @@ class Editor {
       const Triangle& t = zone_triangles_[i];
       const FaceIndex fi = sm_.add_face(vertex_of_[t[0]], vertex_of_[t[1]], vertex_of_[t[2]]);
       if (fi == SurfaceMesh::null_face()) {
-        std::string where;
-        for (int k = 0; k < 3; ++k) {
-          const Eigen::Vector3d& q = positions_[t[k]];
-          where += absl::StrCat(" v", t[k], " (", q.x(), ", ", q.y(), ", ", q.z(), ") labels");
-          for (int32_t l : labels_[t[k]]) where += absl::StrCat(" ", l);
-        }
-        return absl::InternalError(absl::StrCat("the edit zone could not be stitched (triangle ", i,
-                                                ":", where, "); please report this mesh"));
+        const Eigen::Vector3d& q = positions_[t[0]];
+        return absl::InternalError(absl::StrCat("the edit zone could not be stitched near (", q.x(),
+                                                ", ", q.y(), ", ", q.z(), ")"));
       }
       face_label[fi] = zone_labels_[i];
       zone.push_back(fi);
