@@ -14,6 +14,7 @@
 #include "editing/edit_blends.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <map>
@@ -81,16 +82,36 @@ class Editor {
 
   absl::StatusOr<EditResult> Run() {
     StageTimer timer(context_, Stage::kEdit, &result_.timings);
-    absl::Status status = SolveTrajectories();
-    if (status.ok()) status = context_.Check(Stage::kEdit);
-    if (status.ok()) FindCorners();
-    if (status.ok()) status = CheckBallsFit();
-    if (status.ok()) status = BuildZone();
-    if (status.ok()) status = context_.Check(Stage::kEdit);
-    if (status.ok()) status = MoveZone();
-    if (status.ok()) status = Remesh();
-    if (status.ok()) status = context_.Check(Stage::kEdit);
-    if (status.ok()) status = Assemble();
+    EditStatistics& stats = result_.statistics;
+    auto step = [&](double* ms, auto&& run) {
+      const auto start = std::chrono::steady_clock::now();
+      absl::Status s = run();
+      *ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+      if (s.ok()) s = context_.Check(Stage::kEdit);
+      return s;
+    };
+    absl::Status status = step(&stats.trajectories_ms, [&] {
+      absl::Status s = SolveTrajectories();
+      if (s.ok()) FindCorners();
+      if (s.ok()) s = CheckBallsFit();
+      return s;
+    });
+    if (status.ok()) {
+      context_.Report(Stage::kEdit, 0.2, "edit zone");
+      status = step(&stats.zone_ms, [&] { return BuildZone(); });
+    }
+    if (status.ok()) {
+      context_.Report(Stage::kEdit, 0.4, "moving the zone onto the new surface");
+      status = step(&stats.move_ms, [&] { return MoveZone(); });
+    }
+    if (status.ok()) {
+      context_.Report(Stage::kEdit, 0.6, "re-triangulating the zone");
+      status = step(&stats.remesh_ms, [&] { return Remesh(); });
+    }
+    if (status.ok()) {
+      context_.Report(Stage::kEdit, 0.9, "checking the result");
+      status = step(&stats.check_ms, [&] { return Assemble(); });
+    }
     if (status.code() == absl::StatusCode::kInternal ||
         (status.code() == absl::StatusCode::kFailedPrecondition &&
          absl::StrContains(status.message(), "intersect itself"))) {
@@ -181,6 +202,69 @@ class Editor {
       edited.supports = {t.support[0]->patch_id, t.support[1]->patch_id};
       edited.trajectory = solved.nodes;
       result_.blends.push_back(std::move(edited));
+    }
+    // A ring must close with the radius it starts with; blends meeting at a
+    // corner must arrive there with one radius (one corner ball).
+    for (size_t i = 0; i < new_sweeps_.size(); ++i) {
+      const BallSweep& s = new_sweeps_[i];
+      if (s.closed && std::abs(NewRadius(scene_.targets[i], 0) - NewRadius(scene_.targets[i], 1)) >
+                          1e-9 * (1 + max_radius_)) {
+        return absl::FailedPreconditionError(absl::StrCat(
+            DescribeTarget(scene_.targets[i]),
+            " is a closed ring: a radius profile must end with the radius it starts with"));
+      }
+    }
+    // Corner ends: the ends at one corner (same corner key) share one
+    // ball; fitted radii differ by a little, so they take their mean and the
+    // end centres are solved again with it. Radii that differ by more than
+    // 2 % are a request for a corner this edit cannot build.
+    struct EndRef {
+      size_t sweep;
+      int end;
+    };
+    std::vector<std::vector<EndRef>> clusters;
+    for (size_t i = 0; i < new_sweeps_.size(); ++i) {
+      if (new_sweeps_[i].closed) continue;
+      for (int e = 0; e < 2; ++e) {
+        if (scene_.targets[i].ends[e].kind != TrajectoryEnd::Kind::kCorner) continue;
+        const int64_t key = scene_.targets[i].ends[e].corner_key;
+        bool placed = false;
+        for (std::vector<EndRef>& cluster : clusters) {
+          if (key != -1 && scene_.targets[cluster[0].sweep].ends[cluster[0].end].corner_key == key) {
+            cluster.push_back({i, e});
+            placed = true;
+            break;
+          }
+        }
+        if (!placed) clusters.push_back({{i, e}});
+      }
+    }
+    for (const std::vector<EndRef>& cluster : clusters) {
+      double lo = std::numeric_limits<double>::infinity(), hi = 0, mean = 0;
+      for (const EndRef& r : cluster) {
+        const BallSweep& s = new_sweeps_[r.sweep];
+        const double radius = r.end == 0 ? s.radii.front() : s.radii.back();
+        lo = std::min(lo, radius);
+        hi = std::max(hi, radius);
+        mean += radius / cluster.size();
+      }
+      if (hi - lo > 0.02 * hi) {
+        return absl::FailedPreconditionError(absl::StrCat(
+            DescribeTarget(scene_.targets[cluster[0].sweep]), " and ",
+            DescribeTarget(scene_.targets[cluster.back().sweep]),
+            " meet at a corner with different radii (", lo, " and ", hi,
+            "); give them the same radius there"));
+      }
+      for (const EndRef& r : cluster) {
+        BallSweep& s = new_sweeps_[r.sweep];
+        const EditTarget& t = scene_.targets[r.sweep];
+        Eigen::Vector3d& node = r.end == 0 ? s.nodes.front() : s.nodes.back();
+        const double target = t.convex ? -mean : mean;
+        node = SolveBallCentre({t.support[0], t.support[1], t.ends[r.end].third},
+                               {target, target, target}, node);
+        (r.end == 0 ? s.radii.front() : s.radii.back()) = mean;
+        result_.blends[r.sweep].trajectory = s.nodes;
+      }
     }
     return absl::OkStatus();
   }
@@ -1350,7 +1434,7 @@ class Editor {
         return absl::InternalError(absl::StrCat("re-triangulating the edit zone failed: ", e.what()));
       }
     }
-    CollapseShortEdges(edge_constrained, 0.25 * target);
+    CollapseShortEdges(edge_constrained, 0.4 * target);
     RemoveCaps(edge_constrained);
     return absl::OkStatus();
   }
@@ -1456,7 +1540,7 @@ class Editor {
             wide_corner = h;
           }
         }
-        if (best_cos > -0.5) continue;  // largest angle below 120 degrees
+        if (best_cos > -0.17) continue;  // largest angle below 100 degrees
         const SurfaceMesh::Halfedge_index long_edge = sm_.prev(wide_corner);
         const EdgeIndex le = sm_.edge(long_edge);
         if (edge_constrained[le] || sm_.is_border(le)) continue;

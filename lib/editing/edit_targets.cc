@@ -236,6 +236,7 @@ class SceneBuilder {
           if (const SupportSurface* third = ThirdSupport(*t, b)) {
             end.kind = TrajectoryEnd::Kind::kCorner;
             end.third = third;
+            end.corner_key = p;
             break;
           }
         }
@@ -362,6 +363,7 @@ class SceneBuilder {
               if (p == pair.first || p == pair.second) continue;
               t.ends[e].kind = TrajectoryEnd::Kind::kCorner;
               t.ends[e].third = Surface(p);
+              t.ends[e].corner_key = -2 - static_cast<int64_t>(v);
             }
           }
         }

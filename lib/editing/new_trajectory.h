@@ -21,6 +21,9 @@ struct TrajectoryEnd {
   enum class Kind { kFree, kCorner, kOnFace };
   Kind kind = Kind::kFree;
   const SupportSurface* third = nullptr;  // kCorner, kOnFace
+  // kCorner: which corner (ends with the same key meet in one ball): the
+  // corner patch id, or for a sharp corner -2 - its mesh vertex.
+  int64_t corner_key = -1;
 };
 
 struct TrajectoryProblem {

@@ -111,6 +111,8 @@ int main(int argc, char** argv) {
               static_cast<long long>(s.zone_faces_in), static_cast<long long>(s.zone_faces_out),
               static_cast<long long>(s.kept_vertices), mesh->positions.size(),
               s.min_angle_input * 180 / M_PI, s.min_angle_zone * 180 / M_PI);
+  std::printf("edit steps ms: trajectories %.1f zone %.1f move %.1f remesh %.1f check %.1f\n",
+              s.trajectories_ms, s.zone_ms, s.move_ms, s.remesh_ms, s.check_ms);
   for (const StageTiming& t : run->timings) {
     std::printf("  %-22s %8.1f ms\n", std::string(StageName(t.stage)).c_str(), t.ms);
   }
