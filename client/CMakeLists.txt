@@ -10,6 +10,7 @@ endif()
 add_library(blendseg_client_lib STATIC
   bench_command.cc
   cli.cc
+  edit_command.cc
   json_writer.cc
   load_command.cc
   option_path.cc

@@ -22,6 +22,7 @@
 #include "absl/strings/str_split.h"
 #include "bench_command.h"
 #include "client.h"
+#include "edit_command.h"
 #include "google/protobuf/text_format.h"
 #include "load_command.h"
 #include "mesh/mesh_io.h"
@@ -302,6 +303,149 @@ int CmdSegment(const std::vector<std::string>& args, const CliStreams& s) {
   return kExitOk;
 }
 
+// ParseNumber reads a finite double; false for anything else.
+bool ParseNumber(const std::string& text, double* value) {
+  return absl::SimpleAtod(text, value) && std::isfinite(*value);
+}
+
+// ProfileFromFlag parses --profile: "a:b" (radius a at t = 0 to b at t = 1,
+// linear) or explicit samples "t0:r0,t1:r1,...".
+std::optional<UsageError> ProfileFromFlag(
+    const std::string& text, google::protobuf::RepeatedPtrField<v1::RadiusSample>* samples) {
+  const UsageError bad{absl::StrCat(
+      "--profile must be A:B (radius A at the start, B at the end) or T0:R0,T1:R1,... with "
+      "radii > 0, got '",
+      text, "'")};
+  const std::vector<std::string> items = absl::StrSplit(text, ',');
+  for (const std::string& item : items) {
+    const std::vector<std::string> pair = absl::StrSplit(item, ':');
+    double first = 0, second = 0;
+    if (pair.size() != 2 || !ParseNumber(pair[0], &first) || !ParseNumber(pair[1], &second)) {
+      return bad;
+    }
+    if (items.size() == 1) {
+      // A:B, two radii.
+      if (first <= 0 || second <= 0) return bad;
+      v1::RadiusSample* start = samples->Add();
+      start->set_t(0.0);
+      start->set_radius(first);
+      v1::RadiusSample* end = samples->Add();
+      end->set_t(1.0);
+      end->set_radius(second);
+      return std::nullopt;
+    }
+    if (second <= 0) return bad;
+    // t's range and order are the server's to check (it names the sample).
+    v1::RadiusSample* sample = samples->Add();
+    sample->set_t(first);
+    sample->set_radius(second);
+  }
+  return std::nullopt;
+}
+
+// EditRequestFromArgs fills the operation, --patches and the edit options
+// of `request` from the flags of `blendseg edit`.
+std::optional<UsageError> EditRequestFromArgs(const ParsedArgs& a, v1::EditRequest* request) {
+  const char* const operations[] = {"--radius", "--scale", "--profile", "--add-blends"};
+  std::vector<std::string> given;
+  for (const char* flag : operations) {
+    if (a.Get(flag)) given.emplace_back(flag);
+  }
+  if (a.Has("--sharpen")) given.emplace_back("--sharpen");
+  if (given.size() != 1) {
+    return UsageError{given.empty()
+                          ? std::string("edit needs one of --radius R, --scale S, --profile A:B, "
+                                        "--sharpen, --add-blends R")
+                          : absl::StrCat("edit takes one operation, got ",
+                                         absl::StrJoin(given, " and "))};
+  }
+  const std::string& operation = given[0];
+  double value = 0;
+  if (operation == "--radius" || operation == "--scale" || operation == "--add-blends") {
+    const std::string text = *a.Get(operation);
+    if (!ParseNumber(text, &value) || value <= 0) {
+      return UsageError{absl::StrCat(operation, " must be a number > 0, got '", text, "'")};
+    }
+  }
+  if (operation == "--radius") request->mutable_set_radius()->set_radius(value);
+  if (operation == "--scale") request->mutable_scale_radius()->set_scale(value);
+  if (operation == "--sharpen") request->mutable_sharpen();
+  if (operation == "--profile") {
+    if (auto e = ProfileFromFlag(*a.Get("--profile"),
+                                 request->mutable_radius_profile()->mutable_samples())) {
+      return e;
+    }
+  }
+  if (operation == "--add-blends") request->mutable_add_blends()->set_radius(value);
+
+  if (auto angle = a.Get("--sharp-angle")) {
+    if (operation != "--add-blends") return UsageError{"--sharp-angle goes with --add-blends"};
+    double degrees = 0;
+    if (!ParseNumber(*angle, &degrees) || degrees <= 0 || degrees >= 180) {
+      return UsageError{
+          absl::StrCat("--sharp-angle must be in (0, 180) degrees, got '", *angle, "'")};
+    }
+    request->mutable_add_blends()->set_sharp_angle(degrees * 3.14159265358979323846 / 180.0);
+  }
+  if (auto patches = a.Get("--patches")) {
+    if (operation == "--add-blends") {
+      return UsageError{"--patches does not go with --add-blends (it blends every sharp edge)"};
+    }
+    for (const absl::string_view id_text : absl::StrSplit(*patches, ',')) {
+      uint32_t id = 0;
+      if (!absl::SimpleAtoi(id_text, &id)) {
+        return UsageError{absl::StrCat("--patches must be patch ids like 6,7,12, got '", *patches,
+                                       "'")};
+      }
+      request->add_patch_ids(id);
+    }
+  }
+  if (auto factor = a.Get("--edge-length-factor")) {
+    if (!ParseNumber(*factor, &value) || value <= 0) {
+      return UsageError{
+          absl::StrCat("--edge-length-factor must be a number > 0, got '", *factor, "'")};
+    }
+    request->mutable_edit_options()->set_edge_length_factor(value);
+  }
+  if (auto iterations = a.Get("--remesh-iterations")) {
+    int n = 0;
+    if (!absl::SimpleAtoi(*iterations, &n) || n < 0) {
+      return UsageError{
+          absl::StrCat("--remesh-iterations must be an integer >= 0, got '", *iterations, "'")};
+    }
+    request->mutable_edit_options()->set_remesh_iterations(n);
+  }
+  return std::nullopt;
+}
+
+int CmdEdit(const std::vector<std::string>& args, const CliStreams& s) {
+  ParsedArgs a;
+  const FlagSpec spec = WithConnection(
+      {{"--out", "--option", "--quantization-bits", "--radius", "--scale", "--profile",
+        "--add-blends", "--sharp-angle", "--patches", "--edge-length-factor",
+        "--remesh-iterations"},
+       {"--sharpen"}});
+  if (auto e = Parse("edit", args, spec, &a)) return ReportUsage(s, *e);
+  if (a.positionals.size() != 1) return ReportUsage(s, {"edit needs exactly one INPUT mesh file"});
+  EditCommandOptions options;
+  options.input = a.positionals[0];
+  const auto out = a.Get("--out");
+  if (!out || out->empty()) return ReportUsage(s, {"edit needs --out DIR"});
+  options.out_dir = *out;
+  if (auto e = EditRequestFromArgs(a, &options.request)) return ReportUsage(s, *e);
+  if (auto code = ConnectFlags(a, s, &options.connection)) return *code;
+  if (auto e = QuantizationFromArgs(a, &options.quantization_bits)) return ReportUsage(s, *e);
+  if (auto e = OptionsFromArgs(a, options.request.mutable_options())) return ReportUsage(s, *e);
+
+  ProgressDisplay display(s.err, s.err_is_terminal);
+  absl::StatusOr<EditCommandResult> result = RunEditCommand(
+      options, [&display](const v1::Progress& p) { display.OnProgress(p); });
+  display.Finish();
+  if (!result.ok()) return ReportFailure(s, result.status());
+  PrintEditSummary(s.out, *result);
+  return kExitOk;
+}
+
 int CmdInfo(const std::vector<std::string>& args, const CliStreams& s) {
   ParsedArgs a;
   if (auto e = Parse("info", args, WithConnection({{}, {"--textproto"}}), &a)) {
@@ -516,6 +660,23 @@ usage:
       is face i of INPUT. --quantization-bits: Draco position bits, default 16,
       0 = lossless. --option sets a SegmentOptions field by its dotted path,
       e.g. --option initial_labelling.sigma1=0.25 (see 'blendseg info').
+  blendseg edit INPUT --out DIR [--server HOST:PORT]
+                (--radius R | --scale S | --profile A:B | --sharpen | --add-blends R)
+                [--patches ID,ID,...] [--sharp-angle DEG] [--option NAME=VALUE ...]
+                [--edge-length-factor F] [--remesh-iterations N] [--quantization-bits N]
+      Edit the rolling-ball blends of one mesh (paper 5.3) and write DIR/edited.ply,
+      DIR/result.json (the edited mesh's segmentation, as segment writes it, plus
+      an "edit" object), DIR/segmentation.ply and DIR/trajectories.ply.
+      --radius R: new constant radius; --scale S: radii times S; --profile A:B:
+      radius from A at the start to B at the end (or T0:R0,T1:R1,... samples,
+      t in [0, 1] increasing); --sharpen: replace the blends by sharp edges;
+      --add-blends R: new blends of radius R on edges sharper than --sharp-angle
+      (default 30 degrees). --patches: blend patch ids as segment reports them
+      for the same INPUT and options (default: every blend). --edge-length-factor,
+      --remesh-iterations: the re-triangulated zone (server defaults 1 and 3).
+      --quantization-bits defaults to 0 here (lossless), so that the mesh outside
+      the edit keeps its exact coordinates. Impossible edits (not a blend, no two
+      supports, a radius the ball no longer fits) fail with nothing written.
   blendseg info [--server HOST:PORT] [--textproto]
       Server version, limits, stages and the default value of every option.
   blendseg health [--server HOST:PORT] [--service NAME]
@@ -539,13 +700,13 @@ usage:
       CANCELLED / DEADLINE_EXCEEDED in those modes) or a failed check.
   blendseg help | version
 
-common flags of segment, info, health, bench and load:
+common flags of segment, edit, info, health, bench and load:
   --server HOST:PORT    gRPC target (default 127.0.0.1:50051); e.g.
                         dns:///blendseg:50051 with --lb round_robin to spread
                         calls over every address the name resolves to
   --timeout S           deadline of each call in seconds (default 600)
   --lb round_robin|pick_first   load-balancing policy (default pick_first)
-  --retries N           segment and bench: repeat a call that ends UNAVAILABLE
+  --retries N           segment, edit and bench: repeat a call that ends UNAVAILABLE
                         (server down, restarting, draining) up to N times,
                         waiting 0.25 s, 0.5 s, 1 s ... (max 4 s, +-20 %)
                         (default 3; load never retries)
@@ -583,14 +744,15 @@ int RunCli(const std::vector<std::string>& args, const CliStreams& streams) {
     return kExitOk;
   }
   if (command == "segment") return CmdSegment(rest, streams);
+  if (command == "edit") return CmdEdit(rest, streams);
   if (command == "info") return CmdInfo(rest, streams);
   if (command == "health") return CmdHealth(rest, streams);
   if (command == "sample") return CmdSample(rest, streams);
   if (command == "bench") return CmdBench(rest, streams);
   if (command == "load") return CmdLoad(rest, streams);
   return ReportUsage(streams, {absl::StrCat("unknown command '", command,
-                                            "'; commands are segment, info, health, sample, "
-                                            "bench, load, help")});
+                                            "'; commands are segment, edit, info, health, "
+                                            "sample, bench, load, help")});
 }
 
 }  // namespace blendseg::client

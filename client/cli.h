@@ -1,4 +1,4 @@
-// cli.h: the `blendseg` command line (subcommands segment, info, health,
+// cli.h: the `blendseg` command line (subcommands segment, edit, info, health,
 // sample, bench, load) as a function, so that tests can run it in-process.
 #ifndef BLENDSEG_CLIENT_CLI_H_
 #define BLENDSEG_CLIENT_CLI_H_

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <functional>
 #include <random>
 #include <thread>
 #include <utility>
@@ -138,6 +139,103 @@ class Reassembly {
   uint64_t faces_received_ = 0;
 };
 
+// EditReassembly keeps the running state of an Edit stream's result parts:
+// the summary, then the Draco chunks in order, then the segmentation pieces.
+class EditReassembly {
+ public:
+  // Add appends one part; INTERNAL when it does not continue the previous
+  // ones.
+  absl::Status Add(v1::EditResultPart* part, EditReply* reply) {
+    const int index = parts_++;
+    if (index == 0) {
+      if (!part->has_summary()) {
+        return absl::InternalError("the first edit result part has no summary");
+      }
+      if (part->draco_size() == 0) {
+        return absl::InternalError("the first edit result part declares no Draco bytes");
+      }
+      draco_size_ = part->draco_size();
+      reply->summary = std::move(*part->mutable_summary());
+    } else if (part->has_summary()) {
+      return absl::InternalError(absl::StrCat("edit result part ", index, " repeats the summary"));
+    }
+    if (!part->draco_chunk().empty()) {
+      if (part->draco_offset() != reply->draco.size()) {
+        return absl::InternalError(absl::StrCat("edit result part ", index,
+                                                " has Draco bytes from offset ",
+                                                part->draco_offset(), " but ", reply->draco.size(),
+                                                " bytes were received before it"));
+      }
+      if (part->draco_chunk().size() > draco_size_ - reply->draco.size()) {
+        return absl::InternalError(absl::StrCat("edit result part ", index,
+                                                " carries Draco bytes past the declared ",
+                                                draco_size_));
+      }
+      reply->draco += part->draco_chunk();
+    }
+    if (part->has_segmentation()) {
+      if (reply->draco.size() != draco_size_) {
+        return absl::InternalError(absl::StrCat("edit result part ", index,
+                                                " starts the segmentation after ",
+                                                reply->draco.size(), " of ", draco_size_,
+                                                " Draco bytes"));
+      }
+      return segmentation_.Add(part->mutable_segmentation(), &reply->segmentation);
+    }
+    return absl::OkStatus();
+  }
+
+  // Check verifies the totals once the stream ended.
+  absl::Status Check(const EditReply& reply) const {
+    if (parts_ == 0) return absl::InternalError("the stream ended without a result");
+    if (reply.draco.size() != draco_size_) {
+      return absl::InternalError(absl::StrCat("the edited mesh has ", reply.draco.size(),
+                                              " Draco bytes, expected ", draco_size_));
+    }
+    if (absl::Status s = segmentation_.Check(reply.segmentation); !s.ok()) return s;
+    if (reply.segmentation.summary.face_count() != reply.summary.face_count()) {
+      return absl::InternalError(absl::StrCat(
+          "the segmentation covers ", reply.segmentation.summary.face_count(),
+          " faces but the edited mesh has ", reply.summary.face_count()));
+    }
+    return absl::OkStatus();
+  }
+
+ private:
+  // The segmentation's content is the API default: face patches and patches.
+  Reassembly segmentation_{v1::ResultContent()};
+  int parts_ = 0;
+  uint64_t draco_size_ = 0;
+};
+
+// CallWithRetries runs `attempt` with a fresh context (deadline =
+// options.timeout) until it succeeds, fails with a code other than
+// UNAVAILABLE, or options.retry.max_attempts ran out, waiting between
+// attempts as the retry policy says.
+template <typename Reply>
+absl::StatusOr<Reply> CallWithRetries(
+    const ConnectionOptions& options,
+    const std::function<absl::StatusOr<Reply>(grpc::ClientContext*)>& attempt) {
+  const ConnectionOptions::RetryPolicy& retry = options.retry;
+  std::mt19937 jitter_source(std::random_device{}());
+  std::uniform_real_distribution<double> jitter(0.8, 1.2);
+  double backoff_ms = static_cast<double>(retry.initial_backoff.count());
+  for (int n = 1;; ++n) {
+    grpc::ClientContext context;
+    SetDeadline(&context, options.timeout);
+    absl::StatusOr<Reply> reply = attempt(&context);
+    if (reply.ok() || !absl::IsUnavailable(reply.status()) || n >= retry.max_attempts) {
+      return reply;
+    }
+    const auto wait = std::chrono::milliseconds(static_cast<int64_t>(
+        std::min(backoff_ms, static_cast<double>(retry.max_backoff.count())) *
+        jitter(jitter_source)));
+    if (options.on_retry) options.on_retry(reply.status(), n, wait);
+    std::this_thread::sleep_for(wait);
+    backoff_ms *= retry.multiplier;
+  }
+}
+
 }  // namespace
 
 absl::Status FromGrpcStatus(const grpc::Status& status) {
@@ -209,26 +307,34 @@ void Client::AddCredentials(grpc::ClientContext* context) const {
   }
 }
 
+// ReadResultStream reads a server stream of progress events and result
+// parts to its end (so that Finish reports the server's status), handing
+// progress to on_progress and result parts to the reassembly.
+template <typename Response, typename Reassembler, typename Reply>
+absl::Status ReadResultStream(grpc::ClientReader<Response>* reader, Reassembler* reassembly,
+                              Reply* reply, const ProgressHandler& on_progress) {
+  absl::Status stream_status;
+  Response response;
+  while (reader->Read(&response)) {
+    if (response.has_progress()) {
+      if (on_progress) on_progress(response.progress());
+      reply->progress.push_back(std::move(*response.mutable_progress()));
+    } else if (response.has_result() && stream_status.ok()) {
+      stream_status = reassembly->Add(response.mutable_result(), reply);
+    }
+    response.Clear();
+  }
+  const grpc::Status status = reader->Finish();
+  if (!status.ok()) return FromGrpcStatus(status);
+  if (!stream_status.ok()) return stream_status;
+  return reassembly->Check(*reply);
+}
+
 absl::StatusOr<SegmentReply> Client::Segment(const v1::SegmentRequest& request,
                                              const ProgressHandler& on_progress) {
-  const ConnectionOptions::RetryPolicy& retry = options_.retry;
-  std::mt19937 jitter_source(std::random_device{}());
-  std::uniform_real_distribution<double> jitter(0.8, 1.2);
-  double backoff_ms = static_cast<double>(retry.initial_backoff.count());
-  for (int attempt = 1;; ++attempt) {
-    grpc::ClientContext context;
-    SetDeadline(&context, options_.timeout);
-    absl::StatusOr<SegmentReply> reply = SegmentWithContext(&context, request, on_progress);
-    if (reply.ok() || !absl::IsUnavailable(reply.status()) || attempt >= retry.max_attempts) {
-      return reply;
-    }
-    const auto wait = std::chrono::milliseconds(static_cast<int64_t>(
-        std::min(backoff_ms, static_cast<double>(retry.max_backoff.count())) *
-        jitter(jitter_source)));
-    if (options_.on_retry) options_.on_retry(reply.status(), attempt, wait);
-    std::this_thread::sleep_for(wait);
-    backoff_ms *= retry.multiplier;
-  }
+  return CallWithRetries<SegmentReply>(options_, [&](grpc::ClientContext* context) {
+    return SegmentWithContext(context, request, on_progress);
+  });
 }
 
 absl::StatusOr<SegmentReply> Client::SegmentWithContext(grpc::ClientContext* context,
@@ -241,23 +347,38 @@ absl::StatusOr<SegmentReply> Client::SegmentWithContext(grpc::ClientContext* con
       stub_->Segment(context, request);
   SegmentReply reply;
   Reassembly reassembly(request.content());
-  absl::Status stream_status;
-  v1::SegmentResponse response;
-  while (reader->Read(&response)) {
-    if (response.has_progress()) {
-      if (on_progress) on_progress(response.progress());
-      reply.progress.push_back(std::move(*response.mutable_progress()));
-    } else if (response.has_result() && stream_status.ok()) {
-      stream_status = reassembly.Add(response.mutable_result(), &reply);
-      // Keep reading to the end, so that Finish reports the server's status.
-    }
-    response.Clear();
+  if (absl::Status s = ReadResultStream<v1::SegmentResponse>(reader.get(), &reassembly, &reply,
+                                                             on_progress);
+      !s.ok()) {
+    return s;
   }
-  const grpc::Status status = reader->Finish();
-  if (!status.ok()) return FromGrpcStatus(status);
-  if (!stream_status.ok()) return stream_status;
-  if (absl::Status s = reassembly.Check(reply); !s.ok()) return s;
   reply.wall_ms = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+  return reply;
+}
+
+absl::StatusOr<EditReply> Client::Edit(const v1::EditRequest& request,
+                                       const ProgressHandler& on_progress) {
+  return CallWithRetries<EditReply>(options_, [&](grpc::ClientContext* context) {
+    return EditWithContext(context, request, on_progress);
+  });
+}
+
+absl::StatusOr<EditReply> Client::EditWithContext(grpc::ClientContext* context,
+                                                  const v1::EditRequest& request,
+                                                  const ProgressHandler& on_progress) {
+  if (!HasDeadline(*context)) SetDeadline(context, options_.timeout);
+  AddCredentials(context);
+  const Clock::time_point start = Clock::now();
+  std::unique_ptr<grpc::ClientReader<v1::EditResponse>> reader = stub_->Edit(context, request);
+  EditReply reply;
+  EditReassembly reassembly;
+  if (absl::Status s = ReadResultStream<v1::EditResponse>(reader.get(), &reassembly, &reply,
+                                                          on_progress);
+      !s.ok()) {
+    return s;
+  }
+  reply.wall_ms = std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+  reply.segmentation.wall_ms = reply.wall_ms;
   return reply;
 }
 

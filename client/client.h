@@ -44,7 +44,7 @@ struct ConnectionOptions {
   // Sent as "authorization: Bearer <token>" with every call; empty = none.
   // Visible ASCII only.
   std::string auth_token;
-  // Segment() retries a call that ends UNAVAILABLE (server down, restarting
+  // Segment() and Edit() retry a call that ends UNAVAILABLE (server down, restarting
   // or draining: the service is stateless, so the whole call is repeated),
   // waiting initial_backoff, then multiplier times longer each time up to
   // max_backoff, each wait with +-20 % jitter. gRPC's own retries cannot do
@@ -72,6 +72,15 @@ struct SegmentReply {
   double wall_ms = 0;                        // as the client saw it
 };
 
+// EditReply is a whole Edit result, reassembled from its parts.
+struct EditReply {
+  v1::EditSummary summary;
+  std::string draco;          // the edited mesh, Draco-encoded (all draco_size bytes)
+  SegmentReply segmentation;  // of the edited mesh, in its face order (no progress)
+  std::vector<v1::Progress> progress;  // every progress event, in order
+  double wall_ms = 0;                  // as the client saw it
+};
+
 using ProgressHandler = std::function<void(const v1::Progress&)>;
 
 class Client {
@@ -97,6 +106,19 @@ class Client {
   absl::StatusOr<SegmentReply> SegmentWithContext(grpc::ClientContext* context,
                                                   const v1::SegmentRequest& request,
                                                   const ProgressHandler& on_progress = nullptr);
+
+  // Edit sends `request` and returns the reassembled result, with progress
+  // and retries as Segment. A stream whose parts do not add up (no summary
+  // first, Draco chunks out of order or short of draco_size, a segmentation
+  // that does not match the summary's face count) is INTERNAL.
+  absl::StatusOr<EditReply> Edit(const v1::EditRequest& request,
+                                 const ProgressHandler& on_progress = nullptr);
+
+  // EditWithContext is Edit with a caller-owned context, as
+  // SegmentWithContext.
+  absl::StatusOr<EditReply> EditWithContext(grpc::ClientContext* context,
+                                            const v1::EditRequest& request,
+                                            const ProgressHandler& on_progress = nullptr);
 
   absl::StatusOr<v1::GetServerInfoResponse> GetServerInfo();
 

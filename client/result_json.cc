@@ -350,6 +350,7 @@ absl::Status WriteResultJson(std::ostream& out, const SegmentReply& reply,
     w.Key("face_k2");
     WriteNumberArray(w, reply.face_k2);
   }
+  if (context.extra_members) context.extra_members(w);
 
   w.EndObject();
   if (!w.Finish()) {

@@ -4,6 +4,7 @@
 #define BLENDSEG_CLIENT_RESULT_JSON_H_
 
 #include <cstdint>
+#include <functional>
 #include <ostream>
 #include <string>
 #include <utility>
@@ -12,6 +13,7 @@
 #include "absl/status/status.h"
 #include "blendseg/v1/blendseg.pb.h"
 #include "client.h"
+#include "json_writer.h"
 
 namespace blendseg::client {
 
@@ -28,6 +30,10 @@ struct ResultJsonContext {
   // Client-side phases, written as the extra key "client_timings_ms" (kept
   // out of timings_ms, whose other keys are server stages), in this order.
   std::vector<std::pair<std::string, double>> client_timings_ms;
+  // Writes further members of the top-level object after the standard ones
+  // (each a Key() and its value), e.g. `blendseg edit`'s "edit"; may be
+  // empty.
+  std::function<void(JsonWriter&)> extra_members;
 };
 
 // WriteResultJson writes the document to `out`:
@@ -36,7 +42,8 @@ struct ResultJsonContext {
 //                 "rms_error", "max_error"}],
 //    "timings_ms": {"total", <stage>: ms, ...},
 //    "client_timings_ms", "repairs": [...], "statistics": {...},
-//    and "face_initial_class" / "face_k1" / "face_k2" when the reply has them}
+//    and "face_initial_class" / "face_k1" / "face_k2" when the reply has them,
+//    then whatever context.extra_members writes}
 // face_patch is in the reply's face order, which is the input file's face
 // order when the mesh was sent with order-preserving (sequential) Draco.
 // Stage keys are the lower_snake stage names ("initial_labelling"); class

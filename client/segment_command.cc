@@ -7,21 +7,17 @@
 #include "absl/strings/str_cat.h"
 #include "mesh/draco_codec.h"
 #include "mesh/mesh_io.h"
-#include "result_json.h"
 #include "segmentation_ply.h"
 #include "trajectories_ply.h"
 
 namespace blendseg::client {
-namespace {
 
-// WithPath prefixes a status message with the file it is about, unless the
-// message already names it.
 absl::Status WithPath(const absl::Status& status, const std::string& path) {
   if (status.ok() || status.message().find(path) != absl::string_view::npos) return status;
   return absl::Status(status.code(), absl::StrCat(path, ": ", status.message()));
 }
 
-absl::Status MakeOutputDir(const std::string& dir) {
+absl::Status EnsureOutputDir(const std::string& dir) {
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
   if (ec) {
@@ -39,7 +35,23 @@ absl::Status MakeOutputDir(const std::string& dir) {
   return absl::OkStatus();
 }
 
-}  // namespace
+absl::Status WriteSegmentationFiles(const std::string& out_dir, const Mesh& mesh,
+                                    const SegmentReply& reply, const ResultJsonContext& context,
+                                    SegmentCommandResult* result) {
+  const std::filesystem::path dir(out_dir);
+  result->result_json_path = (dir / "result.json").string();
+  result->segmentation_path = (dir / "segmentation.ply").string();
+  result->trajectories_path = (dir / "trajectories.ply").string();
+  if (absl::Status s = WriteResultJsonFile(result->result_json_path, reply, context); !s.ok()) {
+    return s;
+  }
+  if (absl::Status s = WriteSegmentationPly(result->segmentation_path, mesh, reply.face_patch,
+                                            reply.patches);
+      !s.ok()) {
+    return WithPath(s, result->segmentation_path);
+  }
+  return WriteTrajectoriesPly(result->trajectories_path, reply.patches);
+}
 
 double MillisecondsSince(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
@@ -78,7 +90,7 @@ absl::StatusOr<SegmentCommandResult> RunSegmentCommand(const SegmentCommandOptio
   absl::StatusOr<EncodedInput> input = ReadAndEncode(options.input, options.quantization_bits);
   if (!input.ok()) return input.status();
   // Fail before the (possibly long) request if the output cannot be written.
-  if (absl::Status s = MakeOutputDir(options.out_dir); !s.ok()) return s;
+  if (absl::Status s = EnsureOutputDir(options.out_dir); !s.ok()) return s;
 
   v1::SegmentRequest request;
   request.mutable_mesh()->set_draco(std::move(input->draco));
@@ -106,10 +118,6 @@ absl::StatusOr<SegmentCommandResult> RunSegmentCommand(const SegmentCommandOptio
   SegmentCommandResult result;
   result.input_faces = faces;
   result.input_vertices = input->mesh.num_vertices();
-  const std::filesystem::path dir(options.out_dir);
-  result.result_json_path = (dir / "result.json").string();
-  result.segmentation_path = (dir / "segmentation.ply").string();
-  result.trajectories_path = (dir / "trajectories.ply").string();
   result.total_ms = input->encode_ms + request_ms;
 
   const auto write_start = std::chrono::steady_clock::now();
@@ -120,15 +128,9 @@ absl::StatusOr<SegmentCommandResult> RunSegmentCommand(const SegmentCommandOptio
   context.total_ms = result.total_ms;
   context.client_timings_ms = {
       {"read", input->read_ms}, {"encode", input->encode_ms}, {"request", request_ms}};
-  if (absl::Status s = WriteResultJsonFile(result.result_json_path, *reply, context); !s.ok()) {
-    return s;
-  }
-  if (absl::Status s = WriteSegmentationPly(result.segmentation_path, input->mesh,
-                                            reply->face_patch, reply->patches);
+  if (absl::Status s = WriteSegmentationFiles(options.out_dir, input->mesh, *reply, context,
+                                              &result);
       !s.ok()) {
-    return WithPath(s, result.segmentation_path);
-  }
-  if (absl::Status s = WriteTrajectoriesPly(result.trajectories_path, reply->patches); !s.ok()) {
     return s;
   }
   result.client_timings_ms = context.client_timings_ms;

@@ -12,6 +12,7 @@
 #include "blendseg/v1/blendseg.pb.h"
 #include "client.h"
 #include "mesh/mesh.h"
+#include "result_json.h"
 
 namespace blendseg::client {
 
@@ -76,6 +77,24 @@ absl::StatusOr<SegmentCommandResult> RunSegmentCommand(const SegmentCommandOptio
 // vertices, patches per class, per-stage server times, total time and the
 // output paths.
 void PrintSegmentSummary(std::ostream& out, const SegmentCommandResult& result);
+
+// WriteSegmentationFiles writes the files of a segmentation of `mesh` (its
+// faces in `reply`'s face order) into out_dir: result.json (with `context`),
+// segmentation.ply and trajectories.ply, and sets result's paths to them.
+// Errors: those of WriteResultJsonFile, WriteSegmentationPly (with the path)
+// and WriteTrajectoriesPly.
+absl::Status WriteSegmentationFiles(const std::string& out_dir, const Mesh& mesh,
+                                    const SegmentReply& reply, const ResultJsonContext& context,
+                                    SegmentCommandResult* result);
+
+// EnsureOutputDir creates `dir` and its parents when missing.
+// PERMISSION_DENIED / INTERNAL when it cannot, FAILED_PRECONDITION when the
+// path exists and is not a directory.
+absl::Status EnsureOutputDir(const std::string& dir);
+
+// WithPath prefixes a status message with the file it is about, unless the
+// message already names it.
+absl::Status WithPath(const absl::Status& status, const std::string& path);
 
 // MillisecondsSince is the wall time since `start`, in ms.
 double MillisecondsSince(std::chrono::steady_clock::time_point start);

@@ -19,6 +19,8 @@ namespace {
 
 using google::protobuf::io::CodedOutputStream;
 
+constexpr double kPi = 3.14159265358979323846;
+
 void SetVec3(const Eigen::Vector3d& v, v1::Vec3* out) {
   out->set_x(v.x());
   out->set_y(v.y());
@@ -58,6 +60,52 @@ size_t DelimitedFieldSize(size_t payload) {
 // 10 bytes) and, for each of the four packed arrays, a tag and a length of up
 // to 5 bytes.
 constexpr size_t kFaceArraysOverhead = 11 + 4 * 6;
+
+// ProfileFromProto checks and converts the radius samples of `field`
+// ("radius_profile.samples"): at least two, t in [0, 1] strictly
+// increasing, radii finite and > 0.
+absl::StatusOr<std::vector<RadiusSample>> ProfileFromProto(
+    const google::protobuf::RepeatedPtrField<v1::RadiusSample>& samples, const char* field) {
+  if (samples.size() < 2) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        field, " needs at least 2 samples (t = 0 and t = 1 for a linear ramp), got ",
+        samples.size()));
+  }
+  std::vector<RadiusSample> out;
+  out.reserve(static_cast<size_t>(samples.size()));
+  for (int i = 0; i < samples.size(); ++i) {
+    const v1::RadiusSample& sample = samples.Get(i);
+    if (!(sample.t() >= 0.0 && sample.t() <= 1.0)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, "[", i, "].t must be in [0, 1], got ", sample.t()));
+    }
+    if (i > 0 && !(sample.t() > samples.Get(i - 1).t())) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          field, "[", i, "].t must be greater than ", field, "[", i - 1, "].t (",
+          samples.Get(i - 1).t(), "), got ", sample.t(), "; samples are sorted by t"));
+    }
+    if (!(std::isfinite(sample.radius()) && sample.radius() > 0.0)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, "[", i, "].radius must be > 0, got ", sample.radius()));
+    }
+    out.push_back(RadiusSample{sample.t(), sample.radius()});
+  }
+  return out;
+}
+
+// CheckPositive checks a length or factor field: finite and > 0.
+absl::Status CheckPositive(double value, const char* field) {
+  if (std::isfinite(value) && value > 0.0) return absl::OkStatus();
+  return absl::InvalidArgumentError(absl::StrCat(field, " must be > 0, got ", value));
+}
+
+void EditedBlendToProto(const EditedBlend& blend, v1::EditedBlend* out) {
+  if (blend.patch_id >= 0) out->set_patch_id(static_cast<uint32_t>(blend.patch_id));
+  out->set_old_radius(blend.old_radius);
+  out->set_new_radius(blend.new_radius);
+  for (int32_t support : blend.supports) out->add_supports(static_cast<uint32_t>(support));
+  for (const Eigen::Vector3d& point : blend.trajectory) SetVec3(point, out->add_trajectory());
+}
 
 }  // namespace
 
@@ -509,6 +557,166 @@ absl::StatusOr<std::vector<v1::SegmentResultPart>> ResultToProto(const SegmentRe
     offset += count;
     // The part is full (or the faces are done); the next faces start a new one.
     used = max_part_bytes;
+  }
+  return parts;
+}
+
+absl::StatusOr<EditSpec> EditSpecFromProto(const v1::EditRequest& request) {
+  EditSpec spec;
+  switch (request.operation_case()) {
+    case v1::EditRequest::OPERATION_NOT_SET:
+      return absl::InvalidArgumentError(
+          "request has no operation: set one of set_radius, scale_radius, radius_profile, "
+          "sharpen, add_blends");
+    case v1::EditRequest::kSetRadius:
+      spec.operation = EditOperation::kSetRadius;
+      BLENDSEG_RETURN_IF_ERROR(CheckPositive(request.set_radius().radius(), "set_radius.radius"));
+      spec.radius = request.set_radius().radius();
+      break;
+    case v1::EditRequest::kScaleRadius:
+      spec.operation = EditOperation::kScaleRadius;
+      BLENDSEG_RETURN_IF_ERROR(CheckPositive(request.scale_radius().scale(), "scale_radius.scale"));
+      spec.scale = request.scale_radius().scale();
+      break;
+    case v1::EditRequest::kRadiusProfile: {
+      spec.operation = EditOperation::kRadiusProfile;
+      BLENDSEG_ASSIGN_OR_RETURN(spec.profile, ProfileFromProto(request.radius_profile().samples(),
+                                                               "radius_profile.samples"));
+      break;
+    }
+    case v1::EditRequest::kSharpen:
+      spec.operation = EditOperation::kSharpen;
+      break;
+    case v1::EditRequest::kAddBlends: {
+      spec.operation = EditOperation::kAddBlends;
+      const v1::AddBlends& add = request.add_blends();
+      if (add.profile_size() > 0) {
+        BLENDSEG_ASSIGN_OR_RETURN(spec.profile,
+                                  ProfileFromProto(add.profile(), "add_blends.profile"));
+      } else {
+        BLENDSEG_RETURN_IF_ERROR(CheckPositive(add.radius(), "add_blends.radius"));
+        spec.radius = add.radius();
+      }
+      if (add.has_sharp_angle()) {
+        if (!(add.sharp_angle() > 0.0 && add.sharp_angle() < kPi)) {
+          return absl::InvalidArgumentError(absl::StrCat(
+              "add_blends.sharp_angle must be in (0, pi) radians, got ", add.sharp_angle()));
+        }
+        spec.sharp_angle = add.sharp_angle();
+      }
+      break;
+    }
+    default:
+      return absl::InvalidArgumentError(absl::StrCat(
+          "operation ", static_cast<int>(request.operation_case()), " is unknown"));
+  }
+  if (spec.operation != EditOperation::kAddBlends) {
+    std::vector<int32_t>& ids = spec.patch_ids;
+    ids.reserve(static_cast<size_t>(request.patch_ids_size()));
+    for (int i = 0; i < request.patch_ids_size(); ++i) {
+      const uint32_t id = request.patch_ids(i);
+      if (id > static_cast<uint32_t>(std::numeric_limits<int32_t>::max())) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("patch_ids[", i, "] = ", id, " is out of range"));
+      }
+      const auto repeated = std::find(ids.begin(), ids.end(), static_cast<int32_t>(id));
+      if (repeated != ids.end()) {
+        return absl::InvalidArgumentError(absl::StrCat("patch_ids[", i, "] = ", id,
+                                                       " repeats patch_ids[",
+                                                       repeated - ids.begin(), "]"));
+      }
+      ids.push_back(static_cast<int32_t>(id));
+    }
+  }
+  BLENDSEG_RETURN_IF_ERROR(ValidateEditSpec(spec));
+  return spec;
+}
+
+absl::StatusOr<EditOptions> EditOptionsFromProto(const v1::EditOptions& options) {
+  EditOptions out;
+  if (options.has_edge_length_factor()) {
+    const double factor = options.edge_length_factor();
+    // Below 0.1 the zone's face count grows 100-fold and more.
+    if (!(factor >= 0.1 && factor <= 10.0)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "edit_options.edge_length_factor must be in [0.1, 10], got ", factor));
+    }
+    out.edge_length_factor = factor;
+  }
+  if (options.has_remesh_iterations()) {
+    const int32_t iterations = options.remesh_iterations();
+    if (iterations < 0 || iterations > 50) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "edit_options.remesh_iterations must be in [0, 50], got ", iterations));
+    }
+    out.remesh_iterations = iterations;
+  }
+  return out;
+}
+
+absl::StatusOr<std::vector<v1::EditResultPart>> EditResultToProto(
+    const EditResult& edit, const std::vector<StageTiming>& timings, const std::string& draco,
+    const SegmentResult& segmentation, const ResultContent& content, size_t max_part_bytes) {
+  // A segmentation piece travels inside EditResultPart.segmentation: a
+  // one-byte tag and a length varint of at most 5 bytes.
+  constexpr size_t kNestedEnvelopeBytes = 6;
+  if (max_part_bytes < 1024 + kNestedEnvelopeBytes) {
+    return absl::InvalidArgumentError(absl::StrCat("max_part_bytes must be at least ",
+                                                   1024 + kNestedEnvelopeBytes, ", got ",
+                                                   max_part_bytes));
+  }
+  if (draco.empty()) {
+    return absl::InternalError("edit result: the edited mesh's Draco bytes are empty");
+  }
+  if (segmentation.face_patch.size() != edit.mesh.num_faces()) {
+    return absl::InternalError(absl::StrCat(
+        "edit result: the segmentation has ", segmentation.face_patch.size(),
+        " face patch ids for the ", edit.mesh.num_faces(), " faces of the edited mesh"));
+  }
+  BLENDSEG_ASSIGN_OR_RETURN(
+      std::vector<v1::SegmentResultPart> segmentation_parts,
+      ResultToProto(segmentation, content, max_part_bytes - kNestedEnvelopeBytes));
+
+  std::vector<v1::EditResultPart> parts;
+  parts.emplace_back();
+  v1::EditSummary* summary = parts.back().mutable_summary();
+  for (const EditedBlend& blend : edit.blends) EditedBlendToProto(blend, summary->add_blends());
+  v1::EditStatistics* statistics = summary->mutable_statistics();
+  statistics->set_zone_faces_in(static_cast<uint64_t>(edit.statistics.zone_faces_in));
+  statistics->set_zone_faces_out(static_cast<uint64_t>(edit.statistics.zone_faces_out));
+  statistics->set_kept_vertices(static_cast<uint64_t>(edit.statistics.kept_vertices));
+  statistics->set_min_angle_input(edit.statistics.min_angle_input);
+  statistics->set_min_angle_zone(edit.statistics.min_angle_zone);
+  for (const StageTiming& timing : timings) {
+    v1::StageTiming* t = summary->add_timings();
+    t->set_stage(StageToProto(timing.stage));
+    t->set_ms(timing.ms);
+  }
+  summary->set_face_count(edit.mesh.num_faces());
+  summary->set_vertex_count(edit.mesh.num_vertices());
+  parts.back().set_draco_size(draco.size());
+
+  // Bound of a chunk part's fields besides the bytes: draco_offset (tag + up
+  // to 10 bytes) and draco_chunk's tag and length (up to 5 bytes).
+  constexpr size_t kChunkOverhead = 11 + 6;
+  size_t offset = 0;
+  while (offset < draco.size()) {
+    const size_t used = parts.back().ByteSizeLong();
+    if (used + kChunkOverhead >= max_part_bytes) {
+      // Only the first part (a very large summary) can get here.
+      parts.emplace_back();
+      continue;
+    }
+    const size_t count = std::min(max_part_bytes - used - kChunkOverhead, draco.size() - offset);
+    v1::EditResultPart& part = parts.back();
+    part.set_draco_offset(offset);
+    part.set_draco_chunk(draco.substr(offset, count));
+    offset += count;
+    if (offset < draco.size()) parts.emplace_back();
+  }
+  for (v1::SegmentResultPart& piece : segmentation_parts) {
+    parts.emplace_back();
+    *parts.back().mutable_segmentation() = std::move(piece);
   }
   return parts;
 }

@@ -9,6 +9,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include <grpcpp/support/status.h>
@@ -17,6 +18,7 @@
 #include "absl/status/statusor.h"
 #include "blendseg/v1/blendseg.pb.h"
 #include "common/stage.h"
+#include "editing/edit_blends.h"
 #include "mesh/mesh.h"
 #include "mesh/repair.h"
 #include "pipeline/segment.h"
@@ -91,6 +93,43 @@ SegmentOutputs OutputsFor(const ResultContent& content);
 // return INTERNAL. max_part_bytes must be at least 1024 (INVALID_ARGUMENT).
 absl::StatusOr<std::vector<v1::SegmentResultPart>> ResultToProto(
     const SegmentResult& result, const ResultContent& content,
+    size_t max_part_bytes = kDefaultMaxPartBytes);
+
+// EditSpecFromProto converts the operation and patch ids of an edit
+// request. Checked here, so that a bad request is refused before it is
+// queued (then once more with blendseg::ValidateEditSpec):
+//  - an operation is set ("request has no operation: set one of ...");
+//  - set_radius.radius, scale_radius.scale, add_blends.radius (without a
+//    profile) are finite and > 0;
+//  - a profile (radius_profile.samples, add_blends.profile) has at least two
+//    samples, t in [0, 1] strictly increasing, radii finite and > 0;
+//  - add_blends.sharp_angle, when set, is in (0, pi);
+//  - patch_ids fit an int32 and do not repeat (ignored by add_blends).
+// Errors: INVALID_ARGUMENT naming the field and the value, e.g.
+// "set_radius.radius must be > 0, got -1".
+absl::StatusOr<EditSpec> EditSpecFromProto(const v1::EditRequest& request);
+
+// EditOptionsFromProto applies the defaults of blendseg.v1.EditOptions
+// (unset = EditOptions{}) and checks edge_length_factor in [0.1, 10] and
+// remesh_iterations in [0, 50] (INVALID_ARGUMENT naming the field).
+absl::StatusOr<EditOptions> EditOptionsFromProto(const v1::EditOptions& options);
+
+// EditResultToProto converts an edit result into the EditResultPart
+// messages of an Edit stream, in order: the first part carries the summary
+// (edit's blends and statistics, `timings` = the whole job's stages in run
+// order, face and vertex count of edit.mesh) and draco_size; `draco` (the
+// encoded edit.mesh) follows in chunks, the first in the first part, each
+// chunk's draco_offset where the previous one ended; then one part per
+// SegmentResultPart that ResultToProto makes of `segmentation` (the
+// edited mesh's). Every part's serialized size stays within
+// `max_part_bytes`, except a summary or a single patch that alone is
+// larger. Errors: those of ResultToProto; INTERNAL when `segmentation` does
+// not have one face per face of edit.mesh or `draco` is empty;
+// INVALID_ARGUMENT for max_part_bytes < 1030 (ResultToProto's 1024 plus the
+// segmentation field's envelope).
+absl::StatusOr<std::vector<v1::EditResultPart>> EditResultToProto(
+    const EditResult& edit, const std::vector<StageTiming>& timings, const std::string& draco,
+    const SegmentResult& segmentation, const ResultContent& content,
     size_t max_part_bytes = kDefaultMaxPartBytes);
 
 // StageToProto maps a stage by number.

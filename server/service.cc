@@ -5,6 +5,7 @@
 #include <chrono>
 #include <deque>
 #include <exception>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <new>
@@ -20,6 +21,8 @@
 #include "common/cancel.h"
 #include "common/stage.h"
 #include "common/status_macros.h"
+#include "editing/edit_blends.h"
+#include "mesh/draco_codec.h"
 #include "server/convert.h"
 
 #ifndef BLENDSEG_VERSION
@@ -77,30 +80,27 @@ void LogRequest(uint64_t id, const char* rpc, const std::string& peer,
   }
 }
 
-// FinishOnlyReactor answers a streaming call with one status and no message.
-template <typename Response>
-class FinishOnlyReactor final : public grpc::ServerWriteReactor<Response> {
- public:
-  explicit FinishOnlyReactor(const grpc::Status& status) { this->Finish(status); }
-  void OnDone() override { delete this; }
-};
-
 }  // namespace
 
 const char* ServerVersion() { return BLENDSEG_VERSION; }
 
-// SegmentCall is the state a Segment call's job and its reactor share. The
-// job holds it through a shared_ptr, so it outlives the reactor; `reactor`
-// is cleared in OnDone and every path that would call into the reactor
-// checks it under `mu`.
-struct SegmentCall {
+template <typename Response>
+class StreamReactor;
+
+// StreamCall is the state a streaming call's (Segment's or Edit's) job and
+// its reactor share. The job holds it through a shared_ptr, so it outlives
+// the reactor; `reactor` is cleared in OnDone and every path that would call
+// into the reactor checks it under `mu`.
+template <typename Response>
+struct StreamCall {
   BlendSegServiceImpl* service = nullptr;  // outlives every call and job
+  const char* rpc = "";                    // "Segment" or "Edit", for logs and metrics
   std::mutex mu;
-  class SegmentReactor* reactor = nullptr;  // null once OnDone ran
-  std::deque<v1::SegmentResponse> pending;  // waiting to be written
-  v1::SegmentResponse in_flight;            // the message of the write in flight
-  bool writing = false;                     // a StartWrite is in flight
-  bool broken = false;                      // a write failed; nothing more is sent
+  StreamReactor<Response>* reactor = nullptr;  // null once OnDone ran
+  std::deque<Response> pending;                // waiting to be written
+  Response in_flight;                          // the message of the write in flight
+  bool writing = false;                        // a StartWrite is in flight
+  bool broken = false;                         // a write failed; nothing more is sent
   bool job_done = false;
   bool finish_started = false;
   absl::Status final_status;
@@ -123,41 +123,52 @@ struct SegmentCall {
   std::vector<StageTiming> timings;
 };
 
-// SegmentReactor streams one Segment call. Writes: at most one StartWrite in
-// flight, the rest queued in SegmentCall::pending; StartWrite and Finish are
-// called outside the mutex; Finish once the job is done and the queue is
-// drained; `delete this` in OnDone.
-class SegmentReactor final : public grpc::ServerWriteReactor<v1::SegmentResponse> {
+// StreamReactor streams one Segment or Edit call. Its constructor makes the
+// O(1) admission checks on the gRPC thread and queues the job. Writes: at
+// most one StartWrite in flight, the rest queued in StreamCall::pending;
+// StartWrite and Finish are called outside the mutex; Finish once the job is
+// done and the queue is drained; `delete this` in OnDone.
+template <typename Response>
+class StreamReactor final : public grpc::ServerWriteReactor<Response> {
  public:
-  SegmentReactor(BlendSegServiceImpl* service, grpc::CallbackServerContext* context,
-                 const v1::SegmentRequest* request);
+  using Call = StreamCall<Response>;
+  // JobBody runs the admitted job on a worker: decode, pipeline, Post of the
+  // result parts.
+  using JobBody = std::function<absl::Status(const std::shared_ptr<Call>& call)>;
+  // Prepare makes the RPC's own checks (options, operation) on the gRPC
+  // thread once the common ones passed, and returns the job to queue.
+  using Prepare = std::function<absl::StatusOr<JobBody>()>;
+
+  // `mesh` is the request's mesh, null when the request has none.
+  StreamReactor(BlendSegServiceImpl* service, grpc::CallbackServerContext* context,
+                const char* rpc, const v1::Mesh* mesh, const Prepare& prepare);
 
   void OnWriteDone(bool ok) override;
   void OnCancel() override { call_->cancel.Cancel(); }
   void OnDone() override;
 
- private:
   // Post queues `response` for writing (replacing a waiting progress event of
   // the same stage) and starts a write when none is in flight.
-  static void Post(const std::shared_ptr<SegmentCall>& call, v1::SegmentResponse response);
+  static void Post(const std::shared_ptr<Call>& call, Response response);
+
+ private:
   // Complete records the job's final status and finishes the call once the
   // queue is drained.
-  static void Complete(const std::shared_ptr<SegmentCall>& call, absl::Status status);
+  static void Complete(const std::shared_ptr<Call>& call, absl::Status status);
   // FinishLocked marks the call finishing and returns the status to Finish
   // with; the caller calls Finish outside the mutex.
-  static grpc::Status FinishLocked(SegmentCall& call);
-  // RunJob decodes, runs the pipeline and posts the result parts.
-  static absl::Status RunJob(BlendSegServiceImpl* service, const v1::SegmentRequest& request,
-                             const SegmentOptions& options, const ResultContent& content,
-                             const std::shared_ptr<SegmentCall>& call);
+  static grpc::Status FinishLocked(Call& call);
 
-  std::shared_ptr<SegmentCall> call_;
+  std::shared_ptr<Call> call_;
 };
 
-SegmentReactor::SegmentReactor(BlendSegServiceImpl* service, grpc::CallbackServerContext* context,
-                               const v1::SegmentRequest* request)
-    : call_(std::make_shared<SegmentCall>()) {
+template <typename Response>
+StreamReactor<Response>::StreamReactor(BlendSegServiceImpl* service,
+                                       grpc::CallbackServerContext* context, const char* rpc,
+                                       const v1::Mesh* mesh, const Prepare& prepare)
+    : call_(std::make_shared<Call>()) {
   call_->service = service;
+  call_->rpc = rpc;
   call_->reactor = this;
   call_->id = service->NextRequestId();
   call_->peer = context->peer();
@@ -174,36 +185,33 @@ SegmentReactor::SegmentReactor(BlendSegServiceImpl* service, grpc::CallbackServe
 
   MeshLimits limits;
   limits.max_faces = service->config_.max_faces;
-  absl::StatusOr<SegmentOptions> options = absl::UnknownError("unset");
-  ResultContent content;
+  absl::StatusOr<JobBody> body = absl::UnknownError("unset");
   // The token first: an unauthenticated caller learns nothing else.
   absl::Status status = service->Authorize(*context);
   if (status.ok() && !service->accepting_.load()) {
     status = absl::UnavailableError("server is shutting down");
   }
-  if (status.ok() && !request->has_mesh()) {
+  if (status.ok() && mesh == nullptr) {
     status = absl::InvalidArgumentError("request has no mesh: set mesh.draco or mesh.raw");
   }
   if (status.ok()) {
-    status = CheckMeshRequest(request->mesh(), limits);
+    status = CheckMeshRequest(*mesh, limits);
     // A Draco mesh's face count is only known once it is decoded (on the
     // worker, which refuses it there with the same message).
-    if (!status.ok() && request->mesh().has_raw() &&
-        static_cast<uint64_t>(request->mesh().raw().indices_size()) / 3 > limits.max_faces) {
+    if (!status.ok() && mesh->has_raw() &&
+        static_cast<uint64_t>(mesh->raw().indices_size()) / 3 > limits.max_faces) {
       service->metrics_->RecordRejection(Rejection::kTooLarge);
     }
   }
   if (status.ok()) {
-    options = OptionsFromProto(request->options());
-    status = options.status();
-    content = ContentFromProto(request->content());
+    body = prepare();
+    status = body.status();
   }
   if (status.ok()) {
     // A Draco mesh reserves the base estimate now and the rest once it is
-    // decoded (RunJob).
-    const uint64_t faces = request->mesh().has_raw()
-                               ? static_cast<uint64_t>(request->mesh().raw().indices_size()) / 3
-                               : 0;
+    // decoded (on the worker).
+    const uint64_t faces =
+        mesh->has_raw() ? static_cast<uint64_t>(mesh->raw().indices_size()) / 3 : 0;
     absl::StatusOr<MemoryGuard::Reservation> memory = service->memory_->Reserve(faces);
     if (memory.ok()) {
       call_->memory = *std::move(memory);
@@ -214,12 +222,12 @@ SegmentReactor::SegmentReactor(BlendSegServiceImpl* service, grpc::CallbackServe
   }
 
   if (status.ok()) {
-    std::shared_ptr<SegmentCall> call = call_;
+    std::shared_ptr<Call> call = call_;
     JobPool::Job job;
-    job.run = [service, request, job_options = *std::move(options), content, call] {
+    job.run = [job_body = *std::move(body), call] {
       absl::Status result;
       try {
-        result = RunJob(service, *request, job_options, content, call);
+        result = job_body(call);
       } catch (const std::bad_alloc&) {
         result = absl::ResourceExhaustedError("out of memory while running the job");
       } catch (const std::exception& e) {
@@ -257,12 +265,13 @@ SegmentReactor::SegmentReactor(BlendSegServiceImpl* service, grpc::CallbackServe
   Complete(call_, std::move(status));
 }
 
-void SegmentReactor::Post(const std::shared_ptr<SegmentCall>& call, v1::SegmentResponse response) {
-  SegmentReactor* reactor = nullptr;
+template <typename Response>
+void StreamReactor<Response>::Post(const std::shared_ptr<Call>& call, Response response) {
+  StreamReactor* reactor = nullptr;
   {
     std::lock_guard<std::mutex> lock(call->mu);
     if (call->reactor == nullptr || call->broken || call->finish_started) return;
-    std::deque<v1::SegmentResponse>& pending = call->pending;
+    std::deque<Response>& pending = call->pending;
     if (response.has_progress() && !pending.empty() && pending.back().has_progress() &&
         pending.back().progress().stage() == response.progress().stage()) {
       pending.back() = std::move(response);
@@ -281,14 +290,16 @@ void SegmentReactor::Post(const std::shared_ptr<SegmentCall>& call, v1::SegmentR
   if (reactor != nullptr) reactor->StartWrite(&call->in_flight);
 }
 
-grpc::Status SegmentReactor::FinishLocked(SegmentCall& call) {
+template <typename Response>
+grpc::Status StreamReactor<Response>::FinishLocked(Call& call) {
   call.finish_started = true;
-  call.service->RecordFinished(call.id, "Segment", call.peer, call.final_status, call.faces,
+  call.service->RecordFinished(call.id, call.rpc, call.peer, call.final_status, call.faces,
                                MsSince(call.received), call.timings);
   return ToGrpcStatus(call.final_status);
 }
 
-void SegmentReactor::Complete(const std::shared_ptr<SegmentCall>& call, absl::Status status) {
+template <typename Response>
+void StreamReactor<Response>::Complete(const std::shared_ptr<Call>& call, absl::Status status) {
   // The job has ended, however it ended: its memory is free for others.
   call->memory.Release();
   // gRPC cancels a call whose deadline passed (OnCancel) as it cancels one
@@ -301,13 +312,13 @@ void SegmentReactor::Complete(const std::shared_ptr<SegmentCall>& call, absl::St
     status =
         absl::DeadlineExceededError(absl::StrCat("deadline exceeded (", status.message(), ")"));
   }
-  SegmentReactor* reactor = nullptr;
+  StreamReactor* reactor = nullptr;
   grpc::Status grpc_status;
   {
     std::lock_guard<std::mutex> lock(call->mu);
     call->job_done = true;
     call->final_status = std::move(status);
-    // A failed call sends no more progress.
+    // A failed call sends no more progress (nor a partial result).
     if (!call->final_status.ok()) call->pending.clear();
     if (!call->writing && !call->finish_started && call->reactor != nullptr) {
       grpc_status = FinishLocked(*call);
@@ -317,7 +328,8 @@ void SegmentReactor::Complete(const std::shared_ptr<SegmentCall>& call, absl::St
   if (reactor != nullptr) reactor->Finish(grpc_status);
 }
 
-void SegmentReactor::OnWriteDone(bool ok) {
+template <typename Response>
+void StreamReactor<Response>::OnWriteDone(bool ok) {
   bool write = false;
   bool finish = false;
   grpc::Status grpc_status;
@@ -340,11 +352,12 @@ void SegmentReactor::OnWriteDone(bool ok) {
       finish = true;
     }
   }
-  if (write) StartWrite(&call_->in_flight);
-  if (finish) Finish(grpc_status);
+  if (write) this->StartWrite(&call_->in_flight);
+  if (finish) this->Finish(grpc_status);
 }
 
-void SegmentReactor::OnDone() {
+template <typename Response>
+void StreamReactor<Response>::OnDone() {
   {
     std::lock_guard<std::mutex> lock(call_->mu);
     call_->reactor = nullptr;
@@ -352,67 +365,203 @@ void SegmentReactor::OnDone() {
   delete this;
 }
 
-absl::Status SegmentReactor::RunJob(BlendSegServiceImpl* service,
-                                    const v1::SegmentRequest& request,
-                                    const SegmentOptions& options, const ResultContent& content,
-                                    const std::shared_ptr<SegmentCall>& call) {
-  const Clock::time_point start = Clock::now();
-  RunContext context;
-  context.cancel = &call->cancel;
-  context.progress = [call, start](Stage stage, double fraction, std::string_view message) {
-    v1::SegmentResponse response;
-    v1::Progress* progress = response.mutable_progress();
-    progress->set_stage(StageToProto(stage));
-    progress->set_fraction(fraction);
-    progress->set_message(std::string(message));
-    progress->set_elapsed_ms(MsSince(start));
-    Post(call, std::move(response));
-  };
-  std::vector<StageTiming> timings;
-  auto record_timings = [&call, &timings] {
+// StreamJobs are the worker-side bodies of the Segment and Edit jobs.
+class StreamJobs {
+ public:
+  using SegmentCall = StreamCall<v1::SegmentResponse>;
+  using EditCall = StreamCall<v1::EditResponse>;
+
+  // Segment decodes, runs the pipeline and posts the result parts.
+  static absl::Status Segment(BlendSegServiceImpl* service, const v1::SegmentRequest& request,
+                              const SegmentOptions& options, const ResultContent& content,
+                              const std::shared_ptr<SegmentCall>& call);
+
+  // Edit decodes, segments the mesh, edits it, segments the edited mesh,
+  // encodes it, and posts the result parts; nothing is posted unless every
+  // step succeeded.
+  static absl::Status Edit(BlendSegServiceImpl* service, const v1::EditRequest& request,
+                           const SegmentOptions& options, const EditSpec& spec,
+                           const EditOptions& edit_options, const std::shared_ptr<EditCall>& call);
+
+ private:
+  // JobContext is the run context of a job that started at `start`: the
+  // call's cancel token, progress posted as `Response` events.
+  template <typename Response>
+  static RunContext JobContext(const std::shared_ptr<StreamCall<Response>>& call,
+                               Clock::time_point start) {
+    RunContext context;
+    context.cancel = &call->cancel;
+    context.progress = [call, start](Stage stage, double fraction, std::string_view message) {
+      Response response;
+      v1::Progress* progress = response.mutable_progress();
+      progress->set_stage(StageToProto(stage));
+      progress->set_fraction(fraction);
+      progress->set_message(std::string(message));
+      progress->set_elapsed_ms(MsSince(start));
+      StreamReactor<Response>::Post(call, std::move(response));
+    };
+    return context;
+  }
+
+  // RecordTimings copies the job's timings so far into the call, for the
+  // log line and the metrics of a call that fails later.
+  template <typename Response>
+  static void RecordTimings(const std::shared_ptr<StreamCall<Response>>& call,
+                            const std::vector<StageTiming>& timings) {
     std::lock_guard<std::mutex> lock(call->mu);
     call->timings = timings;
-  };
+  }
 
+  // DecodeMesh decodes the request's mesh (STAGE_DECODE, appended to
+  // `timings`), records its face count in the call, and for Draco grows the
+  // memory reservation to the decoded size.
+  template <typename Response>
+  static absl::StatusOr<Mesh> DecodeMesh(BlendSegServiceImpl* service, const v1::Mesh& request_mesh,
+                                         const MeshLimits& limits, const RunContext& context,
+                                         const std::shared_ptr<StreamCall<Response>>& call,
+                                         std::vector<StageTiming>* timings) {
+    StageTimer decode_timer(context, Stage::kDecode, timings);
+    absl::StatusOr<Mesh> mesh = MeshFromProto(request_mesh, limits);
+    if (!mesh.ok()) return mesh.status();
+    {
+      std::lock_guard<std::mutex> lock(call->mu);
+      call->faces = mesh->num_faces();
+    }
+    decode_timer.Finish(absl::StrCat(mesh->num_faces(), " faces, ", mesh->num_vertices(),
+                                     " vertices"));
+    RecordTimings(call, *timings);
+    BLENDSEG_RETURN_IF_ERROR(context.Check(Stage::kDecode));
+    if (request_mesh.has_draco()) {
+      // Now that the face count is known, before the pipeline allocates.
+      if (absl::Status s = call->memory.Resize(mesh->num_faces()); !s.ok()) {
+        service->metrics_->RecordRejection(Rejection::kMemory);
+        return s;
+      }
+    }
+    return mesh;
+  }
+
+  // Segmentation runs the service's runner on `mesh` and checks that the
+  // result has one patch id per face.
+  static absl::StatusOr<SegmentResult> Segmentation(BlendSegServiceImpl* service, const Mesh& mesh,
+                                                    const SegmentOptions& options,
+                                                    const SegmentOutputs& outputs,
+                                                    const MeshLimits& limits,
+                                                    const RunContext& context) {
+    absl::StatusOr<SegmentResult> result =
+        service->runner_(mesh, options, outputs, limits, context);
+    if (!result.ok()) return result.status();
+    if (result->face_patch.size() != mesh.num_faces()) {
+      return absl::InternalError(absl::StrCat("pipeline returned ", result->face_patch.size(),
+                                              " face patch ids for ", mesh.num_faces(),
+                                              " faces"));
+    }
+    return result;
+  }
+};
+
+absl::Status StreamJobs::Segment(BlendSegServiceImpl* service, const v1::SegmentRequest& request,
+                                 const SegmentOptions& options, const ResultContent& content,
+                                 const std::shared_ptr<SegmentCall>& call) {
+  const RunContext context = JobContext(call, Clock::now());
+  std::vector<StageTiming> timings;
   MeshLimits limits;
   limits.max_faces = service->config_.max_faces;
-  StageTimer decode_timer(context, Stage::kDecode, &timings);
-  absl::StatusOr<Mesh> mesh = MeshFromProto(request.mesh(), limits);
-  if (!mesh.ok()) return mesh.status();
-  {
-    std::lock_guard<std::mutex> lock(call->mu);
-    call->faces = mesh->num_faces();
+  BLENDSEG_ASSIGN_OR_RETURN(Mesh mesh,
+                            DecodeMesh(service, request.mesh(), limits, context, call, &timings));
+
+  BLENDSEG_ASSIGN_OR_RETURN(
+      SegmentResult result,
+      Segmentation(service, mesh, options, OutputsFor(content), limits, context));
+  result.timings.insert(result.timings.begin(), timings.begin(), timings.end());
+  RecordTimings(call, result.timings);
+
+  BLENDSEG_ASSIGN_OR_RETURN(std::vector<v1::SegmentResultPart> parts,
+                            ResultToProto(result, content, service->max_part_bytes_));
+  for (v1::SegmentResultPart& part : parts) {
+    v1::SegmentResponse response;
+    *response.mutable_result() = std::move(part);
+    StreamReactor<v1::SegmentResponse>::Post(call, std::move(response));
   }
-  decode_timer.Finish(absl::StrCat(mesh->num_faces(), " faces, ", mesh->num_vertices(),
-                                   " vertices"));
-  record_timings();
-  BLENDSEG_RETURN_IF_ERROR(context.Check(Stage::kDecode));
-  if (request.mesh().has_draco()) {
-    // Now that the face count is known, before the pipeline allocates.
-    if (absl::Status s = call->memory.Resize(mesh->num_faces()); !s.ok()) {
+  return absl::OkStatus();
+}
+
+absl::Status StreamJobs::Edit(BlendSegServiceImpl* service, const v1::EditRequest& request,
+                              const SegmentOptions& options, const EditSpec& spec,
+                              const EditOptions& edit_options,
+                              const std::shared_ptr<EditCall>& call) {
+  const RunContext context = JobContext(call, Clock::now());
+  std::vector<StageTiming> timings;
+  MeshLimits limits;
+  limits.max_faces = service->config_.max_faces;
+  BLENDSEG_ASSIGN_OR_RETURN(Mesh mesh,
+                            DecodeMesh(service, request.mesh(), limits, context, call, &timings));
+
+  // The steps of blendseg::RunEdit (pipeline/edit.h), with both
+  // segmentations done by the service's runner, as Segment's are (tests
+  // inject runners that hold or fail them).
+  BLENDSEG_ASSIGN_OR_RETURN(
+      SegmentResult input,
+      Segmentation(service, mesh, options, SegmentOutputs{}, limits, context));
+  timings.insert(timings.end(), input.timings.begin(), input.timings.end());
+  RecordTimings(call, timings);
+  for (const RepairAction& action : input.repairs) {
+    // Editing keeps every face outside the edit zone as sent, so the face
+    // ids of the segmentation must be those of the request.
+    if (action.kind != RepairKind::kWeldedVertices) {
+      return absl::InvalidArgumentError(
+          "editing needs a mesh that needs no repair but welding; this one needed: " +
+          action.detail);
+    }
+  }
+
+  absl::StatusOr<EditResult> edit =
+      EditBlends(mesh, input.face_patch, input.patches, spec, edit_options, context);
+  if (!edit.ok()) return edit.status();
+  timings.insert(timings.end(), edit->timings.begin(), edit->timings.end());
+  RecordTimings(call, timings);
+  BLENDSEG_RETURN_IF_ERROR(context.Check(Stage::kEdit));
+  if (edit->mesh.num_faces() > mesh.num_faces()) {
+    // The edited mesh's segmentation is the larger job now.
+    if (absl::Status s = call->memory.Resize(edit->mesh.num_faces()); !s.ok()) {
       service->metrics_->RecordRejection(Rejection::kMemory);
       return s;
     }
   }
 
-  absl::StatusOr<SegmentResult> result =
-      service->runner_(*mesh, options, OutputsFor(content), limits, context);
-  if (!result.ok()) return result.status();
-  if (result->face_patch.size() != mesh->num_faces()) {
-    return absl::InternalError(absl::StrCat("pipeline returned ", result->face_patch.size(),
-                                            " face patch ids for ", mesh->num_faces(),
-                                            " faces"));
-  }
-  result->timings.insert(result->timings.begin(), timings.begin(), timings.end());
-  timings = result->timings;
-  record_timings();
+  // The same stages run again: their messages say which mesh they are on.
+  RunContext edited_context = context;
+  edited_context.progress = [progress = context.progress](Stage stage, double fraction,
+                                                          std::string_view message) {
+    progress(stage, fraction,
+             message.empty() ? std::string("edited mesh")
+                             : absl::StrCat("edited mesh: ", std::string(message)));
+  };
+  const ResultContent content;  // face patches and patches, as the API says
+  BLENDSEG_ASSIGN_OR_RETURN(
+      SegmentResult edited,
+      Segmentation(service, edit->mesh, options, OutputsFor(content), limits, edited_context));
+  timings.insert(timings.end(), edited.timings.begin(), edited.timings.end());
+  RecordTimings(call, timings);
 
-  BLENDSEG_ASSIGN_OR_RETURN(std::vector<v1::SegmentResultPart> parts,
-                            ResultToProto(*result, content, service->max_part_bytes_));
-  for (v1::SegmentResultPart& part : parts) {
-    v1::SegmentResponse response;
+  StageTimer encode_timer(context, Stage::kEncode, &timings);
+  DracoEncodeOptions encode_options;
+  // Sequential keeps the face order the segmentation refers to; no
+  // quantisation keeps the untouched vertices where they were.
+  encode_options.preserve_order = true;
+  encode_options.position_quantization_bits = 0;
+  BLENDSEG_ASSIGN_OR_RETURN(std::string draco, EncodeDraco(edit->mesh, encode_options));
+  encode_timer.Finish(absl::StrCat(edit->mesh.num_faces(), " faces, ", draco.size(), " bytes"));
+  RecordTimings(call, timings);
+  BLENDSEG_RETURN_IF_ERROR(context.Check(Stage::kEncode));
+
+  BLENDSEG_ASSIGN_OR_RETURN(
+      std::vector<v1::EditResultPart> parts,
+      EditResultToProto(*edit, timings, draco, edited, content, service->max_part_bytes_));
+  for (v1::EditResultPart& part : parts) {
+    v1::EditResponse response;
     *response.mutable_result() = std::move(part);
-    Post(call, std::move(response));
+    StreamReactor<v1::EditResponse>::Post(call, std::move(response));
   }
   return absl::OkStatus();
 }
@@ -448,15 +597,35 @@ absl::Status BlendSegServiceImpl::Authorize(const grpc::CallbackServerContext& c
 
 grpc::ServerWriteReactor<v1::SegmentResponse>* BlendSegServiceImpl::Segment(
     grpc::CallbackServerContext* context, const v1::SegmentRequest* request) {
-  return new SegmentReactor(this, context, request);
+  using Reactor = StreamReactor<v1::SegmentResponse>;
+  auto prepare = [this, request]() -> absl::StatusOr<Reactor::JobBody> {
+    BLENDSEG_ASSIGN_OR_RETURN(SegmentOptions options, OptionsFromProto(request->options()));
+    const ResultContent content = ContentFromProto(request->content());
+    // `request` stays valid until OnDone, which waits for the job.
+    return [this, request, options = std::move(options), content](
+               const std::shared_ptr<StreamCall<v1::SegmentResponse>>& call) {
+      return StreamJobs::Segment(this, *request, options, content, call);
+    };
+  };
+  return new Reactor(this, context, "Segment", request->has_mesh() ? &request->mesh() : nullptr,
+                     prepare);
 }
 
 grpc::ServerWriteReactor<v1::EditResponse>* BlendSegServiceImpl::Edit(
-    grpc::CallbackServerContext* context, const v1::EditRequest* /*request*/) {
-  absl::Status status = Authorize(*context);
-  if (status.ok()) status = absl::UnimplementedError("editing is not implemented yet");
-  RecordFinished(NextRequestId(), "Edit", context->peer(), status, 0, 0.0, {});
-  return new FinishOnlyReactor<v1::EditResponse>(ToGrpcStatus(status));
+    grpc::CallbackServerContext* context, const v1::EditRequest* request) {
+  using Reactor = StreamReactor<v1::EditResponse>;
+  auto prepare = [this, request]() -> absl::StatusOr<Reactor::JobBody> {
+    BLENDSEG_ASSIGN_OR_RETURN(SegmentOptions options, OptionsFromProto(request->options()));
+    BLENDSEG_ASSIGN_OR_RETURN(EditSpec spec, EditSpecFromProto(*request));
+    BLENDSEG_ASSIGN_OR_RETURN(EditOptions edit_options,
+                              EditOptionsFromProto(request->edit_options()));
+    return [this, request, options = std::move(options), spec = std::move(spec), edit_options](
+               const std::shared_ptr<StreamCall<v1::EditResponse>>& call) {
+      return StreamJobs::Edit(this, *request, options, spec, edit_options, call);
+    };
+  };
+  return new Reactor(this, context, "Edit", request->has_mesh() ? &request->mesh() : nullptr,
+                     prepare);
 }
 
 grpc::ServerUnaryReactor* BlendSegServiceImpl::GetServerInfo(

@@ -52,7 +52,15 @@ class BlendSegServiceImpl final : public v1::BlendSegService::CallbackService {
   grpc::ServerWriteReactor<v1::SegmentResponse>* Segment(
       grpc::CallbackServerContext* context, const v1::SegmentRequest* request) override;
 
-  // Edit answers UNIMPLEMENTED ("editing is not implemented yet").
+  // Edit makes Segment's checks plus the operation's and the edit options'
+  // (INVALID_ARGUMENT naming the field), queues a job on the same pool,
+  // under the same queue limit, memory guard, deadline and cancellation, and
+  // streams Progress events and the result parts (EditResultPart: summary,
+  // the edited mesh as Draco chunks, its segmentation). The job does what
+  // blendseg::RunEdit does, with both segmentations run by the service's
+  // runner. Codes: Segment's, plus NOT_FOUND (unknown patch id) and
+  // FAILED_PRECONDITION (an edit that cannot be made) from the editing
+  // stage; no result part is sent for a call that fails.
   grpc::ServerWriteReactor<v1::EditResponse>* Edit(grpc::CallbackServerContext* context,
                                                    const v1::EditRequest* request) override;
 
@@ -62,7 +70,7 @@ class BlendSegServiceImpl final : public v1::BlendSegService::CallbackService {
                                           const v1::GetServerInfoRequest* request,
                                           v1::GetServerInfoResponse* response) override;
 
-  // StopAccepting makes every later Segment call fail with UNAVAILABLE
+  // StopAccepting makes every later Segment and Edit call fail with UNAVAILABLE
   // "server is shutting down". Thread-safe, idempotent.
   void StopAccepting() { accepting_.store(false); }
 
@@ -70,7 +78,9 @@ class BlendSegServiceImpl final : public v1::BlendSegService::CallbackService {
   uint64_t NextRequestId() { return next_request_id_.fetch_add(1); }
 
  private:
-  friend class SegmentReactor;
+  template <typename Response>
+  friend class StreamReactor;
+  friend class StreamJobs;
 
   // Authorize checks the call's bearer token (OK when auth is off).
   absl::Status Authorize(const grpc::CallbackServerContext& context) const;

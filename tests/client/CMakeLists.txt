@@ -36,3 +36,10 @@ if(NOT BLENDSEG_SANITIZE)
             $<TARGET_FILE:blendseg-server> $<TARGET_FILE:blendseg>)
   set_tests_properties(deploy_dockerfile_runtime_packages PROPERTIES LABELS "client;deploy")
 endif()
+
+# Integration: `blendseg edit` (RunCli) against an in-process server: the
+# files it writes, errors, retries and usage.
+blendseg_add_test(edit_command_test
+  SOURCES edit_command_test.cc
+  LIBS blendseg_client_lib blendseg_server_lib
+  LABELS client integration)

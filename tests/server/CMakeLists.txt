@@ -60,3 +60,10 @@ blendseg_add_test(server_sigterm_test
 target_compile_definitions(server_sigterm_test PRIVATE
   BLENDSEG_SERVER_PATH="$<TARGET_FILE:blendseg-server>")
 add_dependencies(server_sigterm_test blendseg-server)
+
+# Conversion + loopback: the Edit RPC (validation, errors, cancellation,
+# deadlines, the queue, and a whole edit of a rounded box).
+blendseg_add_test(edit_service_test
+  SOURCES edit_service_test.cc
+  LIBS blendseg_server_lib blendseg_client_core blendseg_shapes
+  LABELS server integration)

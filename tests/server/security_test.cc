@@ -352,7 +352,7 @@ TEST_F(SecureServerTest, BearerTokenIsRequiredByEveryServiceRpcButNotByHealth) {
   EXPECT_EQ(runner_calls_->load(), 2);
 }
 
-TEST_F(SecureServerTest, EditChecksTheTokenBeforeAnsweringUnimplemented) {
+TEST_F(SecureServerTest, EditChecksTheTokenBeforeLookingAtTheRequest) {
   ServerConfig config = LoopbackConfig();
   config.auth_tokens = {"token"};
   ASSERT_NO_FATAL_FAILURE(Start(config));
@@ -370,8 +370,9 @@ TEST_F(SecureServerTest, EditChecksTheTokenBeforeAnsweringUnimplemented) {
     }
     return reader->Finish().error_code();
   };
+  // An empty request is invalid, but only a caller with the token learns it.
   EXPECT_EQ(edit(""), grpc::StatusCode::UNAUTHENTICATED);
-  EXPECT_EQ(edit("token"), grpc::StatusCode::UNIMPLEMENTED);
+  EXPECT_EQ(edit("token"), grpc::StatusCode::INVALID_ARGUMENT);
 }
 
 TEST_F(SecureServerTest, TokenOverMutualTls) {

@@ -768,24 +768,6 @@ TEST_F(ServiceTest, JobWhoseDeadlinePassedInTheQueueNeverRuns) {
 // ---------------------------------------------------------------------------
 // Edit, GetServerInfo, health.
 
-TEST_F(ServiceTest, EditIsUnimplemented) {
-  ASSERT_NO_FATAL_FAILURE(Start(TestConfig()));
-  std::unique_ptr<v1::BlendSegService::Stub> stub = v1::BlendSegService::NewStub(
-      grpc::CreateChannel(target_, grpc::InsecureChannelCredentials()));
-  grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + kWaitLimit);
-  v1::EditRequest request;
-  *request.mutable_mesh() = ToRawMesh(GoodMesh());
-  request.mutable_sharpen();
-  std::unique_ptr<grpc::ClientReader<v1::EditResponse>> reader = stub->Edit(&context, request);
-  v1::EditResponse response;
-  EXPECT_FALSE(reader->Read(&response));
-  const grpc::Status status = reader->Finish();
-  EXPECT_EQ(status.error_code(), grpc::StatusCode::UNIMPLEMENTED);
-  EXPECT_THAT(status.error_message(), HasSubstr("editing is not implemented yet"));
-  ASSERT_NO_FATAL_FAILURE(ExpectGoodMeshSegments());
-}
-
 TEST_F(ServiceTest, GetServerInfoReportsVersionLimitsDefaultsAndStages) {
   ServerConfig config = TestConfig();
   config.workers = 3;
