@@ -35,3 +35,45 @@ set_tests_properties(accuracy_harness_self_test PROPERTIES
   SKIP_RETURN_CODE 77
   TIMEOUT 300)
 
+# Blend editing accuracy (issue 5): blendseg-mesh-distance measures the
+# symmetric Hausdorff and mean distance of two meshes and the vertices an
+# edit kept; run_edit_accuracy.py drives `blendseg edit` against the GT
+# variants with edit_thresholds.json.
+add_library(blendseg_mesh_distance STATIC mesh_distance.cc)
+target_include_directories(blendseg_mesh_distance PUBLIC ${PROJECT_SOURCE_DIR}/tests)
+target_link_libraries(blendseg_mesh_distance PUBLIC blendseg_mesh CGAL::CGAL TBB::tbb absl::status
+                      absl::statusor absl::strings)
+
+add_executable(blendseg-mesh-distance mesh_distance_main.cc)
+target_link_libraries(blendseg-mesh-distance PRIVATE blendseg_mesh_distance)
+
+blendseg_add_test(mesh_distance_test SOURCES mesh_distance_test.cc
+                  LIBS blendseg_mesh_distance blendseg_shapes LABELS accuracy)
+target_compile_definitions(mesh_distance_test PRIVATE
+  BLENDSEG_MESH_DISTANCE_BIN="$<TARGET_FILE:blendseg-mesh-distance>")
+add_dependencies(mesh_distance_test blendseg-mesh-distance)
+
+add_test(NAME accuracy_edit
+  COMMAND ${BLENDSEG_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/run_edit_accuracy.py
+          --build ${CMAKE_BINARY_DIR}
+          --shared ${BLENDSEG_SHARED_DIR}
+          --out ${CMAKE_CURRENT_BINARY_DIR}/edit_out
+          --thresholds ${CMAKE_CURRENT_SOURCE_DIR}/edit_thresholds.json)
+set_tests_properties(accuracy_edit PROPERTIES
+  LABELS accuracy
+  SKIP_RETURN_CODE 77
+  TIMEOUT 900
+  RUN_SERIAL TRUE)
+
+# The edit harness's own checks (negative controls on the GT meshes); needs
+# only the GT data and blendseg-mesh-distance.
+add_test(NAME accuracy_edit_harness_self_test
+  COMMAND ${BLENDSEG_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/run_edit_accuracy.py --self-test
+          --build ${CMAKE_BINARY_DIR}
+          --shared ${BLENDSEG_SHARED_DIR}
+          --out ${CMAKE_CURRENT_BINARY_DIR}/edit_self_test
+          --thresholds ${CMAKE_CURRENT_SOURCE_DIR}/edit_thresholds.json)
+set_tests_properties(accuracy_edit_harness_self_test PROPERTIES
+  LABELS accuracy
+  SKIP_RETURN_CODE 77
+  TIMEOUT 300)
