@@ -70,7 +70,11 @@ SweepLocation LocateOnSweep(const BallSweep& sweep, const Eigen::Vector3d& p) {
     b = -1;
   }
   const double sd1 = s1.SignedDistance(p), sd2 = s2.SignedDistance(p);
-  if (loc.radius > 0 && a >= 0 && b >= 0) {
+  // The arc lies in the air for a concave blend (both signed distances
+  // >= 0) and inside the material for a convex one (<= 0).
+  const bool arc_side = sweep.convex ? (sd1 <= sweep.margin && sd2 <= sweep.margin)
+                                     : (sd1 >= -sweep.margin && sd2 >= -sweep.margin);
+  if (loc.radius > 0 && a >= 0 && b >= 0 && arc_side) {
     loc.piece = 2;
     loc.material_distance = sign * (loc.distance - loc.radius);
   } else {

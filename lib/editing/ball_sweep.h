@@ -25,6 +25,10 @@ struct BallSweep {
   bool closed = false;
   std::vector<Eigen::Vector3d> nodes;  // ball centres, >= 1
   std::vector<double> radii;           // per node, >= 0
+  // How far a point may lie past a support (on the far side from the arc)
+  // and still belong to the arc, e.g. a few edge lengths: it keeps the
+  // wedge, an unbounded cone, from reaching through the part.
+  double margin = 0;
 };
 
 // Where a point lies relative to a sweep.

@@ -187,6 +187,7 @@ class Editor {
       sweep.closed = t.closed;
       sweep.nodes = solved.nodes;
       sweep.radii = solved.radii;
+      sweep.margin = 2 * scene_.median_edge;
       BallSweep old_sweep = sweep;
       old_sweep.nodes = t.old_nodes;
       old_sweep.radii = t.old_radii;

@@ -17,6 +17,7 @@
 #include <CGAL/AABB_tree.h>
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
 #include <CGAL/Surface_mesh.h>
+#include <CGAL/Polygon_mesh_processing/self_intersections.h>
 
 namespace {
 using K = CGAL::Exact_predicates_inexact_constructions_kernel;
@@ -131,6 +132,19 @@ int main(int argc, char** argv) {
       const double diag = ComputeBoundingBox(*ref).Diagonal();
       OneSided(run->edit.mesh, *ref, "edited->gt", diag);
       OneSided(*ref, run->edit.mesh, "gt->edited", diag);
+    }
+  }
+  if (std::getenv("FIND_SI")) {
+    SM sm = ToSm(run->edit.mesh);
+    std::vector<std::pair<SM::Face_index, SM::Face_index>> pairs;
+    CGAL::Polygon_mesh_processing::self_intersections(sm, std::back_inserter(pairs));
+    std::printf("%zu intersecting pairs\n", pairs.size());
+    for (size_t i = 0; i < pairs.size() && i < 8; ++i) {
+      for (auto f : {pairs[i].first, pairs[i].second}) {
+        const Eigen::Vector3d c = blendseg::FaceCentroid(run->edit.mesh, f.idx());
+        std::printf("  face %u (%.3f %.3f %.3f)", unsigned(f.idx()), c.x(), c.y(), c.z());
+      }
+      std::printf("\n");
     }
   }
   absl::Status written = WritePlyFile(argv[2], run->edit.mesh);
