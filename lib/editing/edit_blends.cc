@@ -760,11 +760,16 @@ class Editor {
         const Eigen::Vector3d ends[2] = {e == 0 ? t.old_nodes.front() : t.old_nodes.back(),
                                          e == 0 ? new_sweeps_[i].nodes.front()
                                                 : new_sweeps_[i].nodes.back()};
+        // The end's profile changes within one ball radius (old or new) of
+        // the end centres.
+        double reach = 0;
+        for (double r : t.old_radii) reach = std::max(reach, r);
+        for (double r : new_sweeps_[i].radii) reach = std::max(reach, r);
+        reach += margin;
         for (int32_t f : scene_.patch_faces[t.ends[e].third->patch_id]) {
           for (int32_t v : mesh_.faces[f]) {
             const Eigen::Vector3d& p = mesh_.positions[v];
-            if ((p - ends[0]).norm() <= 1.5 * max_radius_ + margin ||
-                (p - ends[1]).norm() <= 1.5 * max_radius_ + margin) {
+            if ((p - ends[0]).norm() <= reach || (p - ends[1]).norm() <= reach) {
               in_zone_[f] = true;
               break;
             }
