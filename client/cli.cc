@@ -565,10 +565,37 @@ int CmdSample(const std::vector<std::string>& args, const CliStreams& s) {
   return kExitOk;
 }
 
+// BenchEditFromFlag parses bench's --edit OP: scale:S, radius:R, sharpen or
+// add-blends:R.
+std::optional<UsageError> BenchEditFromFlag(const std::string& text, v1::EditRequest* request) {
+  const UsageError bad{absl::StrCat(
+      "--edit must be scale:S, radius:R, sharpen or add-blends:R (S, R numbers > 0), got '", text,
+      "'")};
+  if (text == "sharpen") {
+    request->mutable_sharpen();
+    return std::nullopt;
+  }
+  const size_t colon = text.find(':');
+  if (colon == std::string::npos) return bad;
+  const std::string name = text.substr(0, colon);
+  double value = 0;
+  if (!ParseNumber(text.substr(colon + 1), &value) || value <= 0) return bad;
+  if (name == "scale") {
+    request->mutable_scale_radius()->set_scale(value);
+  } else if (name == "radius") {
+    request->mutable_set_radius()->set_radius(value);
+  } else if (name == "add-blends") {
+    request->mutable_add_blends()->set_radius(value);
+  } else {
+    return bad;
+  }
+  return std::nullopt;
+}
+
 int CmdBench(const std::vector<std::string>& args, const CliStreams& s) {
   ParsedArgs a;
   const FlagSpec spec =
-      WithConnection({{"--repeat", "--json", "--option", "--quantization-bits"}, {}});
+      WithConnection({{"--repeat", "--json", "--option", "--quantization-bits", "--edit"}, {}});
   if (auto e = Parse("bench", args, spec, &a)) return ReportUsage(s, *e);
   BenchOptions options;
   options.inputs = a.positionals;
@@ -581,6 +608,10 @@ int CmdBench(const std::vector<std::string>& args, const CliStreams& s) {
   if (auto code = ConnectFlags(a, s, &options.connection)) return *code;
   if (auto e = QuantizationFromArgs(a, &options.quantization_bits)) return ReportUsage(s, *e);
   if (auto e = OptionsFromArgs(a, &options.options)) return ReportUsage(s, *e);
+  if (auto op = a.Get("--edit")) {
+    options.edit.emplace();
+    if (auto e = BenchEditFromFlag(*op, &*options.edit)) return ReportUsage(s, *e);
+  }
 
   absl::StatusOr<std::vector<BenchRow>> rows = RunBench(options, &s.err);
   if (!rows.ok()) return ReportFailure(s, rows.status());
@@ -685,9 +716,13 @@ usage:
       Write the sample part: a 100 x 60 x 40 box with r = 6 fillets (PLY with int
       face properties patch and class = the true segmentation).
   blendseg bench INPUT... [--server HOST:PORT] [--repeat N] [--json OUT]
-                 [--option NAME=VALUE ...] [--quantization-bits N]
+                 [--option NAME=VALUE ...] [--quantization-bits N] [--edit OP]
       Segment each input N times (default 3) and print the median per-stage
-      server time, client end-to-end time and faces/second.
+      server time, client end-to-end time and faces/second. --edit OP: then
+      edit every blend of each input N times (OP = scale:S, radius:R, sharpen
+      or add-blends:R; the mesh sent lossless) and print the median time of
+      each phase of the edit job (the edit stage alone is the time it adds on
+      top of segmentation), the edit call's end-to-end time and faces/second.
   blendseg load INPUT --clients N --requests-per-client M [--server HOST:PORT]
                 [--deadline-ms D] [--cancel-after-ms C] [--json OUT]
                 [--option NAME=VALUE ...] [--quantization-bits N]

@@ -128,6 +128,19 @@ void WriteEditObject(JsonWriter& w, const EditCommandOptions& options,
   w.Double(s.min_angle_input());
   w.Key("min_angle_zone");
   w.Double(s.min_angle_zone());
+  w.Key("steps_ms");
+  w.BeginObject();
+  w.Key("trajectories");
+  w.Double(s.trajectories_ms());
+  w.Key("zone");
+  w.Double(s.zone_ms());
+  w.Key("move");
+  w.Double(s.move_ms());
+  w.Key("remesh");
+  w.Double(s.remesh_ms());
+  w.Key("check");
+  w.Double(s.check_ms());
+  w.EndObject();
   w.EndObject();
 
   // An array, not an object: the stages of the two segmentations repeat.

@@ -687,6 +687,11 @@ absl::StatusOr<std::vector<v1::EditResultPart>> EditResultToProto(
   statistics->set_kept_vertices(static_cast<uint64_t>(edit.statistics.kept_vertices));
   statistics->set_min_angle_input(edit.statistics.min_angle_input);
   statistics->set_min_angle_zone(edit.statistics.min_angle_zone);
+  statistics->set_trajectories_ms(edit.statistics.trajectories_ms);
+  statistics->set_zone_ms(edit.statistics.zone_ms);
+  statistics->set_move_ms(edit.statistics.move_ms);
+  statistics->set_remesh_ms(edit.statistics.remesh_ms);
+  statistics->set_check_ms(edit.statistics.check_ms);
   for (const StageTiming& timing : timings) {
     v1::StageTiming* t = summary->add_timings();
     t->set_stage(StageToProto(timing.stage));

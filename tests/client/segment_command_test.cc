@@ -25,6 +25,7 @@
 #include "option_path.h"
 #include "segmentation_ply.h"
 #include "server/server.h"
+#include "shapes/shapes.h"
 #include "testing/status_matchers.h"
 
 namespace blendseg::client {
@@ -313,6 +314,86 @@ TEST_F(ClientIntegrationTest, BenchTabulatesMediansAndSavesJson) {
   EXPECT_EQ(row["client_ms"].array.size(), 2u);
   EXPECT_TRUE(row["stages_ms"].Has("decode"));
   EXPECT_GT(row["faces_per_second"].number, 0);
+  // Without --edit there is no edit section.
+  EXPECT_THAT(out.str(), ::testing::Not(HasSubstr("edit")));
+  EXPECT_FALSE(doc->Has("edit"));
+  EXPECT_FALSE(row.Has("edit"));
+}
+
+// Needs lib/editing's EditBlends to edit the rounded box, as the
+// WorkingEditing tests of edit_command_test.cc.
+TEST_F(ClientIntegrationTest, BenchEditReportsTheEditStageOnTopOfSegmentation) {
+  auto server = StartServer();
+  ASSERT_NE(server, nullptr);
+  RoundedBoxSpec spec;  // 12 edge fillets of radius 6
+  spec.size = Eigen::Vector3d(50, 40, 30);
+  spec.radius = 6;
+  spec.edge_length = 1;
+  const Mesh box = MakeRoundedBox(spec).mesh;
+  ASSERT_THAT(WritePlyFile(Path("box.ply"), box), IsOk());
+  std::ostringstream out, err;
+  ASSERT_EQ(RunCli({"bench", Path("box.ply"), "--server", Target(*server), "--repeat", "2",
+                    "--edit", "scale:1.2", "--timeout", "120", "--json", Path("bench.json")},
+                   CliStreams{out, err, false}),
+            kExitOk)
+      << err.str();
+  EXPECT_THAT(err.str(), HasSubstr("edit run 2/2"));
+  EXPECT_THAT(out.str(), HasSubstr("\nedit scale_radius 1.2 of every blend, median of 2 runs"));
+  EXPECT_THAT(out.str(), ::testing::ContainsRegex("\n  input segmentation +[0-9]+\\.[0-9]\n"));
+  EXPECT_THAT(out.str(), ::testing::ContainsRegex("\n  edit +[0-9]+\\.[0-9]\n"));
+  EXPECT_THAT(out.str(), ::testing::ContainsRegex("\n  edited segmentation +[0-9]+\\.[0-9]\n"));
+  EXPECT_THAT(out.str(), ::testing::ContainsRegex("\nfaces/s \\(edit stage\\) +[0-9]+\n"));
+
+  absl::StatusOr<JsonValue> doc = ParseJsonFile(Path("bench.json"));
+  ASSERT_THAT(doc, IsOk());
+  EXPECT_EQ((*doc)["edit"]["type"].string, "scale_radius");
+  EXPECT_EQ((*doc)["edit"]["scale"].number, 1.2);
+  ASSERT_EQ((*doc)["inputs"].array.size(), 1u);
+  const JsonValue& row = (*doc)["inputs"][0];
+  const JsonValue& edit = row["edit"];
+  ASSERT_TRUE(edit.is_object());
+  EXPECT_EQ(edit["blends"].number, 12);
+  EXPECT_GT(edit["zone_faces_in"].number, 0);
+  EXPECT_GT(edit["edited_faces"].number, 0);
+  ASSERT_EQ(edit["client_ms"].array.size(), 2u);
+  const double edit_stage_ms = edit["edit_stage_ms"].number;
+  EXPECT_GT(edit_stage_ms, 0);
+  EXPECT_EQ(edit["phases_ms"]["edit"].number, edit_stage_ms);
+  EXPECT_EQ(edit["phases_ms"].key_order,
+            (std::vector<std::string>{"decode", "input_segmentation", "edit",
+                                      "edited_segmentation", "encode"}));
+  // The edit call segments twice and edits once, so it outlasts the edit stage.
+  EXPECT_GT(edit["client_median_ms"].number, edit_stage_ms);
+  EXPECT_EQ(edit["faces_per_second"].number,
+            row["faces"].number / (edit["client_median_ms"].number / 1000.0));
+  EXPECT_EQ(edit["edit_stage_faces_per_second"].number,
+            row["faces"].number / (edit_stage_ms / 1000.0));
+  // Every stage is listed with its phase; the segmentation stages twice.
+  double stage_sum = 0;
+  int curvature_stages = 0;
+  for (const JsonValue& stage : edit["stages_ms"].array) {
+    if (stage["stage"].string == "curvature") ++curvature_stages;
+    if (stage["phase"].string == "edit") stage_sum += stage["ms"].number;
+  }
+  EXPECT_EQ(curvature_stages, 2);
+  EXPECT_NEAR(stage_sum, edit_stage_ms, 1e-9 * edit_stage_ms);
+}
+
+TEST(BenchTest, BadEditOperationIsAUsageError) {
+  for (const std::string op : {"scale", "scale:0", "scale:x", "radius:-1", "grow:2", "sharpen:1",
+                               "add-blends:nan"}) {
+    SCOPED_TRACE(op);
+    std::ostringstream out, err;
+    // Nothing listens on port 1: a call made would fail UNAVAILABLE.
+    EXPECT_EQ(RunCli({"bench", "in.ply", "--server", "127.0.0.1:1", "--edit", op},
+                     CliStreams{out, err, false}),
+              kExitUsage);
+    EXPECT_THAT(err.str(), HasSubstr(absl::StrCat(
+                               "--edit must be scale:S, radius:R, sharpen or add-blends:R (S, R "
+                               "numbers > 0), got '",
+                               op, "'")));
+    EXPECT_THAT(err.str(), ::testing::Not(HasSubstr("UNAVAILABLE")));
+  }
 }
 
 TEST(BenchTest, MedianOfOddAndEvenCounts) {
