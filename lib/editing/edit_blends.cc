@@ -25,6 +25,8 @@
 #include <CGAL/Polygon_mesh_processing/remesh.h>
 #include <CGAL/Polygon_mesh_processing/self_intersections.h>
 #include <CGAL/Surface_mesh.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
@@ -842,22 +844,27 @@ class Editor {
       is_border_[v] = zone && outside;
       end_interior[v] = zone && !is_border_[v] && all_end;
     }
-    for (size_t v = 0; v < nv; ++v) {
-      if (in_zone_vertex_[v] && !is_border_[v] && !end_interior[v]) {
-        positions_[v] = TargetOfOriginal(static_cast<int32_t>(v), false);
+    // Independent per vertex (reads the input, writes its own slot).
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, nv, 256), [&](const auto& range) {
+      for (size_t v = range.begin(); v < range.end(); ++v) {
+        if (in_zone_vertex_[v] && !is_border_[v] && !end_interior[v]) {
+          positions_[v] = TargetOfOriginal(static_cast<int32_t>(v), false);
+        }
       }
-    }
+    });
     SmoothEndFaces(end_interior);
     absl::Status status = context_.Check(Stage::kEdit);
     if (!status.ok()) return status;
     // Labels on the moved surface, then snap vertices that lie close to a
     // piece border onto it, and cut the triangles that still cross one.
     labels_.assign(nv, {});
-    for (size_t v = 0; v < nv; ++v) {
-      if (!in_zone_vertex_[v]) continue;
-      bool stays = false;
-      labels_[v] = LabelsOfOriginal(static_cast<int32_t>(v), positions_[v], false, &stays);
-    }
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, nv, 256), [&](const auto& range) {
+      for (size_t v = range.begin(); v < range.end(); ++v) {
+        if (!in_zone_vertex_[v]) continue;
+        bool stays = false;
+        labels_[v] = LabelsOfOriginal(static_cast<int32_t>(v), positions_[v], false, &stays);
+      }
+    });
     SnapToSpecialPoints();
     // The zone's triangles, refined where an edge spans more than one
     // border (a new blend narrower than the edges).
@@ -1112,7 +1119,7 @@ class Editor {
   // Where the moved edge a-b leaves a's piece: bisection on the chord.
   double CrossingFraction(int32_t a, int32_t b, const std::vector<int32_t>& pa) const {
     double lo = 0, hi = 1;
-    for (int it = 0; it < 18; ++it) {
+    for (int it = 0; it < 12; ++it) {
       const double mid = 0.5 * (lo + hi);
       const int32_t piece = PieceAt((1 - mid) * positions_[a] + mid * positions_[b]);
       (std::find(pa.begin(), pa.end(), piece) != pa.end() ? lo : hi) = mid;
