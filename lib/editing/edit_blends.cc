@@ -190,11 +190,7 @@ class Editor {
       sweep.nodes = solved.nodes;
       sweep.radii = solved.radii;
       sweep.margin = 2 * scene_.median_edge;
-      BallSweep old_sweep = sweep;
-      old_sweep.nodes = t.old_nodes;
-      old_sweep.radii = t.old_radii;
       new_sweeps_.push_back(std::move(sweep));
-      old_sweeps_.push_back(std::move(old_sweep));
       max_radius_ = std::max(max_radius_, scale);
       EditedBlend edited;
       edited.patch_id = t.patch_id;
@@ -347,14 +343,6 @@ class Editor {
       }
     }
     return absl::OkStatus();
-  }
-
-  bool IsOtherTarget(int32_t patch) const {
-    for (const EditTarget& t : scene_.targets) {
-      if (t.patch_id == patch) return true;
-      if (t.support[0]->patch_id == patch || t.support[1]->patch_id == patch) return true;
-    }
-    return false;
   }
 
   // --- the new surface -------------------------------------------------------
@@ -880,8 +868,9 @@ class Editor {
     RefineSpanningEdges(&tris, &tri_end);
     CollectSweepEdges(tris, tri_end);
     // Vertices that lie on a border already (within 2 % of an edge) take
-    // its labels; with snap_to_borders, those within 30 % move onto it.
-    const double reach = options_.snap_to_borders ? 0.3 : 0.02;
+    // its labels. (Moving those within 30 % onto borders was measured: it
+    // left more collinear caps and failed more GT edits.)
+    const double reach = 0.02;
     for (const Triangle& t : tris) {
       for (int k = 0; k < 3; ++k) TrySnap(t[k], t[(k + 1) % 3], reach);
     }
@@ -1191,13 +1180,13 @@ class Editor {
   int32_t CrossingPoint(int32_t a, int32_t b) {
     if (!Crosses(a, b)) return -1;
     const auto key = std::minmax(a, b);
-    auto it = crease_points_.find(key);
-    if (it != crease_points_.end()) return it->second;
+    auto it = border_points_.find(key);
+    if (it != border_points_.end()) return it->second;
     const double w = CrossingFraction(a, b, Pieces(labels_[a]));
     const std::vector<int32_t> labels = CrossingLabels(a, b);
     const int32_t id =
         NewVertex(ProjectOntoLabels((1 - w) * positions_[a] + w * positions_[b], labels), labels);
-    crease_points_[key] = id;
+    border_points_[key] = id;
     return id;
   }
 
@@ -1672,7 +1661,7 @@ class Editor {
   const EditOptions& options_;
   const RunContext& context_;
   EditResult result_;
-  std::vector<BallSweep> new_sweeps_, old_sweeps_;
+  std::vector<BallSweep> new_sweeps_;  // one per target, the new balls
   double max_radius_ = 0;
   std::vector<bool> in_zone_;
   std::vector<std::vector<int32_t>> vertex_faces_;
@@ -1686,7 +1675,7 @@ class Editor {
   std::set<std::pair<int32_t, int32_t>> sweep_edges_, end_edges_;
   std::vector<std::array<int32_t, 2>> corner_of_end_;
   std::vector<Eigen::Vector3d> sweep_box_min_, sweep_box_max_;  // of each new trajectory  // per target and end: corner id or -1
-  std::map<std::pair<int32_t, int32_t>, int32_t> crease_points_;
+  std::map<std::pair<int32_t, int32_t>, int32_t> border_points_;
   std::vector<Triangle> zone_triangles_;
   std::vector<int32_t> zone_labels_;
   SurfaceMesh sm_;

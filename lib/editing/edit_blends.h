@@ -52,7 +52,6 @@ struct EditOptions {
   // Refuse results whose zone intersects itself (the check costs about as
   // much as the remeshing; off only for inspecting a failing edit).
   bool check_self_intersections = true;
-  bool snap_to_borders = false;
 };
 
 // One edited (or created) blend.

@@ -96,7 +96,6 @@ int main(int argc, char** argv) {
   EditOptions options;
   if (const char* it = std::getenv("REMESH_ITERATIONS")) options.remesh_iterations = std::atoi(it);
   if (std::getenv("NO_CHECK")) options.check_self_intersections = false;
-  if (const char* snap = std::getenv("SNAP")) options.snap_to_borders = snap[0] == '1';
   absl::StatusOr<EditRunResult> run =
       RunEdit(*mesh, SegmentOptions{}, SegmentOutputs{}, spec, options, MeshLimits{}, {});
   if (!run.ok()) {
