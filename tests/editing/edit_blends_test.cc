@@ -11,6 +11,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "editing/ball_sweep.h"
 #include "editing/new_trajectory.h"
 #include "editing/support_surface.h"
 #include "mesh/mesh_io.h"
@@ -237,6 +238,35 @@ TEST(NewTrajectoryTest, BallCentreTouchesBothPlanes) {
   problem.ends[0] = {TrajectoryEnd::Kind::kCorner, &end};
   const NewTrajectory corner = SolveTrajectory(problem);
   EXPECT_NEAR((corner.nodes.front() - Eigen::Vector3d(2, -2, -2)).norm(), 0, 1e-9);
+}
+
+// The arc of a ball holds the points in its wedge on the arc's side of both
+// supports; a concave ball's wedge points into the material and must not
+// reach a face behind a thin wall.
+TEST(BallSweepTest, WedgeEndsAtTheSupports) {
+  SupportSurface floor, wall;
+  floor.fit.type = wall.fit.type = PrimitiveType::kPlane;
+  // An inner (concave) corner: material below z = 0 and behind y = 0; the
+  // air, where a concave ball sits, is z > 0, y > 0.
+  floor.fit.params = PlaneParams{Eigen::Vector3d::Zero(), Eigen::Vector3d(0, 0, 1)};
+  wall.fit.params = PlaneParams{Eigen::Vector3d::Zero(), Eigen::Vector3d(0, 1, 0)};
+  BallSweep sweep;
+  sweep.support[0] = &floor;
+  sweep.support[1] = &wall;
+  sweep.convex = false;
+  sweep.nodes = {Eigen::Vector3d(0, 4, 4), Eigen::Vector3d(10, 4, 4)};
+  sweep.radii = {4, 4};
+  sweep.margin = 0.5;
+  // On the arc's old corner: in the wedge, projects to distance 4.
+  const Eigen::Vector3d corner(5, 0.5, 0.5);
+  SweepLocation at = LocateOnSweep(sweep, corner);
+  EXPECT_EQ(at.piece, 2);
+  EXPECT_NEAR((ProjectOntoSweep(sweep, at, corner) - Eigen::Vector3d(5, 4, 4)).norm(), 4, 1e-12);
+  // Far beyond the contact on the floor: the floor.
+  EXPECT_EQ(LocateOnSweep(sweep, Eigen::Vector3d(5, 9, 0)).piece, 0);
+  // 10 below the floor (the other side of a 10 mm leg), inside the cone of
+  // the wedge: not the arc.
+  EXPECT_NE(LocateOnSweep(sweep, Eigen::Vector3d(5, 2, -10)).piece, 2);
 }
 
 }  // namespace
