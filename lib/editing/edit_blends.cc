@@ -440,16 +440,24 @@ class Editor {
       (*locs)[i].distance = std::numeric_limits<double>::infinity();
     }
     std::sort(order.begin(), order.end());
+    // A sweep is near when its trajectory is about as near as the nearest,
+    // or when p is within reach of its own ball (a point on a large ball's
+    // arc can be nearer a small ball's trajectory than its own).
     const double slack = 0.5 * max_radius_ + 2 * scene_.median_edge;
+    const double reach = 1.5 * max_radius_ + 2 * scene_.median_edge;
     double nearest = std::numeric_limits<double>::infinity();
     for (const auto& [box_distance, i] : order) {
-      if (box_distance > nearest + slack) break;
+      if (box_distance > nearest + slack && box_distance > reach) break;
       (*locs)[i] = LocateOnSweep(new_sweeps_[i], p);
       nearest = std::min(nearest, (*locs)[i].distance);
     }
     std::vector<size_t> near;
     for (size_t i = 0; i < n; ++i) {
-      if ((*locs)[i].distance <= nearest + slack) near.push_back(i);
+      const SweepLocation& loc = (*locs)[i];
+      if (loc.distance <= nearest + slack ||
+          loc.distance <= 1.5 * loc.radius + 2 * scene_.median_edge) {
+        near.push_back(i);
+      }
     }
     return near;
   }
