@@ -759,15 +759,24 @@ class Editor {
                                          e == 0 ? new_sweeps_[i].nodes.front()
                                                 : new_sweeps_[i].nodes.back()};
         // The end's profile changes within one ball radius (old or new) of
-        // the end centres.
+        // the end centres, and there only near the old or the new profile
+        // or between them (where the material changes side).
         double reach = 0;
         for (double r : t.old_radii) reach = std::max(reach, r);
         for (double r : new_sweeps_[i].radii) reach = std::max(reach, r);
         reach += margin;
+        BallSweep old_sweep = new_sweeps_[i];
+        old_sweep.nodes = t.old_nodes;
+        old_sweep.radii = t.old_radii;
+        auto changes = [&](const Eigen::Vector3d& p) {
+          const double before = LocateOnSweep(old_sweep, p).material_distance;
+          const double after = LocateOnSweep(new_sweeps_[i], p).material_distance;
+          return std::abs(before) <= margin || std::abs(after) <= margin || before * after < 0;
+        };
         for (int32_t f : scene_.patch_faces[t.ends[e].third->patch_id]) {
           for (int32_t v : mesh_.faces[f]) {
             const Eigen::Vector3d& p = mesh_.positions[v];
-            if ((p - ends[0]).norm() <= reach || (p - ends[1]).norm() <= reach) {
+            if (((p - ends[0]).norm() <= reach || (p - ends[1]).norm() <= reach) && changes(p)) {
               in_zone_[f] = true;
               break;
             }
