@@ -134,33 +134,6 @@ absl::StatusOr<BenchEditRow> RunEdits(Client& client, const BenchOptions& option
   return row;
 }
 
-// WriteEditOperation writes the bench JSON's "edit": {"type", its value}.
-void WriteEditOperation(JsonWriter& w, const v1::EditRequest& request) {
-  w.Key("edit");
-  w.BeginObject();
-  w.Key("type");
-  w.String(OperationName(request));
-  switch (request.operation_case()) {
-    case v1::EditRequest::kSetRadius:
-      w.Key("radius");
-      w.Double(request.set_radius().radius());
-      break;
-    case v1::EditRequest::kScaleRadius:
-      w.Key("scale");
-      w.Double(request.scale_radius().scale());
-      break;
-    case v1::EditRequest::kAddBlends:
-      w.Key("radius");
-      w.Double(request.add_blends().radius());
-      break;
-    case v1::EditRequest::kRadiusProfile:
-    case v1::EditRequest::kSharpen:
-    case v1::EditRequest::OPERATION_NOT_SET:
-      break;
-  }
-  w.EndObject();
-}
-
 // WriteEditRow writes an input's "edit" member.
 void WriteEditRow(JsonWriter& w, const BenchEditRow& e) {
   w.Key("edit");
@@ -455,7 +428,10 @@ absl::Status WriteBenchJson(const std::string& path, const BenchOptions& options
   w.Int(options.repeat);
   w.Key("quantization_bits");
   w.Int(options.quantization_bits);
-  if (options.edit) WriteEditOperation(w, *options.edit);
+  if (options.edit) {
+    w.Key("edit");
+    WriteEditOperation(w, *options.edit);
+  }
   w.Key("inputs");
   w.BeginArray(/*multiline=*/true);
   for (const BenchRow& r : rows) {

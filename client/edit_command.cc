@@ -25,8 +25,9 @@ void WriteProfile(JsonWriter& w,
   w.EndArray();
 }
 
-// WriteOperation writes {"type": <OperationName>, <its parameters>}.
-void WriteOperation(JsonWriter& w, const v1::EditRequest& request) {
+}  // namespace
+
+void WriteEditOperation(JsonWriter& w, const v1::EditRequest& request) {
   w.BeginObject();
   w.Key("type");
   w.String(OperationName(request));
@@ -65,6 +66,8 @@ void WriteOperation(JsonWriter& w, const v1::EditRequest& request) {
   w.EndObject();
 }
 
+namespace {
+
 // WriteEditObject writes result.json's "edit" member.
 void WriteEditObject(JsonWriter& w, const EditCommandOptions& options,
                      const EditCommandResult& result) {
@@ -83,7 +86,7 @@ void WriteEditObject(JsonWriter& w, const EditCommandOptions& options,
   w.Key("edited_mesh");
   w.String(result.edited_mesh_path);
   w.Key("operation");
-  WriteOperation(w, options.request);
+  WriteEditOperation(w, options.request);
   w.Key("patch_ids");
   w.BeginArray();
   for (const uint32_t id : options.request.patch_ids()) w.Uint(id);

@@ -11,6 +11,7 @@
 #include "absl/status/statusor.h"
 #include "blendseg/v1/blendseg.pb.h"
 #include "client.h"
+#include "json_writer.h"
 #include "mesh/mesh.h"
 #include "segment_command.h"
 
@@ -64,6 +65,10 @@ absl::StatusOr<EditCommandResult> RunEditCommand(const EditCommandOptions& optio
 // "scale_radius", "radius_profile", "sharpen", "add_blends"; "none" when
 // unset).
 std::string OperationName(const v1::EditRequest& request);
+
+// WriteEditOperation writes {"type": <OperationName>, <its parameters>}
+// (radius, scale, profile samples, sharp_angle) as the next JSON value.
+void WriteEditOperation(JsonWriter& w, const v1::EditRequest& request);
 
 // PrintEditSummary writes the human summary of a run to `out`: the
 // operation, every edited blend (old -> new radius, supports), the zone
