@@ -3,9 +3,9 @@
 // how server errors and bad flags reach the command line, and that nothing
 // is written for an edit that fails.
 //
-// Tests whose name starts with WorkingEditing need lib/editing's EditBlends
-// to edit the rounded box (they fail while it answers UNIMPLEMENTED or
-// refuses that part).
+// Tests whose name starts with WorkingEditing run the real editing stage on
+// a rounded box of 50 x 40 x 30, r 6, edge 1 (a size the segmentation splits
+// into blends with two fitted supports each).
 #include "edit_command.h"
 
 #include <unistd.h>

@@ -5,9 +5,9 @@
 // hold or fail on purpose. Every wait is bounded (kWaitLimit, and every call
 // has a deadline).
 //
-// Tests whose name starts with WorkingEditing need lib/editing's EditBlends
-// to edit the rounded box (they fail while it answers UNIMPLEMENTED or
-// refuses that part).
+// Tests whose name starts with WorkingEditing run the real editing stage on
+// a rounded box of 50 x 40 x 30, r 6, edge 1 (a size the segmentation splits
+// into blends with two fitted supports each).
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -652,7 +652,9 @@ TEST_F(EditServiceTest, TheTokenIsCheckedBeforeTheRequest) {
 
 TEST_F(EditServiceTest, SegmentationErrorsKeepTheirCodeAndMessageAndSendNoResult) {
   const absl::Status errors[] = {
-      absl::UnimplementedError("editing is being built"),
+      // The editing stage's honest refusal of a blend end it cannot rebuild.
+      absl::UnimplementedError("blend 3 ends on face patch 2; re-triangulating a blend end on a face "
+                               "is not reliable yet"),
       absl::InternalError("solver diverged"),
       absl::FailedPreconditionError("not manifold"),
   };
@@ -737,8 +739,7 @@ TEST_F(EditServiceTest, AnEditCancelledWhileQueuedNeverRuns) {
   holding.Release();
   ASSERT_TRUE(Ready(first));
   // The cube has no blend, so the released Edit ends in the editing stage
-  // (FAILED_PRECONDITION, or UNIMPLEMENTED before it was built) after one
-  // runner call.
+  // with FAILED_PRECONDITION after one runner call.
   EXPECT_FALSE(first.get().ok());
   EXPECT_EQ(holding.started(), 1) << "the cancelled Edit reached the runner";
   ASSERT_NO_FATAL_FAILURE(ExpectWorkerFree());
