@@ -133,7 +133,7 @@ class Editor {
       case EditOperation::kSetRadius:
         return spec_.radius;
       case EditOperation::kScaleRadius: {
-        const std::vector<double> frac = ArclengthFractions(t.old_nodes, t.closed);
+        const std::vector<double>& frac = t.old_fractions;
         const size_t i = std::lower_bound(frac.begin(), frac.end(), fraction) - frac.begin();
         return spec_.scale * t.old_radii[std::min(i, t.old_radii.size() - 1)];
       }
@@ -159,8 +159,7 @@ class Editor {
 
   absl::Status SolveTrajectories() {
     for (const EditTarget& t : scene_.targets) {
-      double old_max = 0;
-      for (double r : t.old_radii) old_max = std::max(old_max, r);
+      const double old_max = t.old_max_radius;
       TrajectoryProblem problem;
       problem.support[0] = t.support[0];
       problem.support[1] = t.support[1];
@@ -323,9 +322,7 @@ class Editor {
             }
           }
           // A ball no larger than the fitted one lands where it did.
-          double old_max = 0;
-          for (double r : t.old_radii) old_max = std::max(old_max, r);
-          if (!lands && sweep.radii[node] > old_max) {
+          if (!lands && sweep.radii[node] > t.old_max_radius) {
             return absl::FailedPreconditionError(absl::StrCat(
                 "radius ", sweep.radii[node], " is too large for ", DescribeTarget(t),
                 ": the ball no longer fits on support patch ", t.support[k]->patch_id,
@@ -761,8 +758,7 @@ class Editor {
         // The end's profile changes within one ball radius (old or new) of
         // the end centres, and there only near the old or the new profile
         // or between them (where the material changes side).
-        double reach = 0;
-        for (double r : t.old_radii) reach = std::max(reach, r);
+        double reach = t.old_max_radius;
         for (double r : new_sweeps_[i].radii) reach = std::max(reach, r);
         reach += margin;
         BallSweep old_sweep = new_sweeps_[i];

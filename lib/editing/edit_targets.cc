@@ -173,6 +173,8 @@ class SceneBuilder {
     t.faces = s_.patch_faces[id];
     const std::vector<double> frac = ArclengthFractions(t.old_nodes, t.closed);
     for (double f : frac) t.old_radii.push_back(FittedRadius(blend, f));
+    t.old_fractions = frac;
+    for (double r : t.old_radii) t.old_max_radius = std::max(t.old_max_radius, r);
     t.convex = BlendIsConvex(*s_.mesh, t.faces, t.old_nodes, t.closed);
     if (!t.closed) {
       absl::Status status = FindEnds(&t);
@@ -352,6 +354,7 @@ class SceneBuilder {
         t.closed = loop;
         for (int32_t v : chain) t.old_nodes.push_back(mesh.positions[v]);
         t.old_radii.assign(t.old_nodes.size(), 0.0);
+        t.old_fractions = ArclengthFractions(t.old_nodes, t.closed);
         // Convex where the faces turn away from their normals.
         double vote = 0;
         for (int32_t a : arcs) vote += SignedDihedralAngle(mesh, s_.graph, a);

@@ -28,6 +28,8 @@ struct EditTarget {
   bool closed = false;
   std::vector<Eigen::Vector3d> old_nodes;  // fitted trajectory or crease polyline
   std::vector<double> old_radii;           // per old node (0 on a crease)
+  std::vector<double> old_fractions;       // arclength fraction of each old node
+  double old_max_radius = 0;
   TrajectoryEnd ends[2];
   std::vector<int32_t> faces;  // the blend's faces; empty for a sharp edge
 };
