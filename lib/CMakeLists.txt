@@ -78,6 +78,7 @@ add_library(blendseg_editing STATIC
   editing/edit_blends.cc
   editing/edit_targets.cc
   editing/new_trajectory.cc
+  editing/planar_region.cc
   editing/support_surface.cc)
 target_link_libraries(blendseg_editing PUBLIC blendseg_fitting blendseg_patches blendseg_mesh blendseg_common
                       PRIVATE CGAL::CGAL TBB::tbb)

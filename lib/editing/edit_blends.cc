@@ -33,6 +33,7 @@
 #include "editing/ball_sweep.h"
 #include "editing/edit_targets.h"
 #include "editing/new_trajectory.h"
+#include "editing/planar_region.h"
 
 namespace blendseg {
 namespace {
@@ -1451,6 +1452,31 @@ class Editor {
     }
     CollapseShortEdges(edge_constrained, 0.4 * target);
     RemoveCaps(edge_constrained);
+    return RebuildPlanarEndFaces(face_label, target);
+  }
+
+  // The inside of a flat end face is rebuilt from its moved border: where
+  // the face shrinks (a concave blend sharpened or made smaller), the
+  // vertices moved with the border can fold over it. A border that cannot be
+  // triangulated in the plane keeps the moved faces (the check then decides).
+  absl::Status RebuildPlanarEndFaces(SurfaceMesh::Property_map<FaceIndex, int32_t> face_label,
+                                     double target) {
+    std::map<int32_t, std::vector<FaceIndex>> regions;
+    for (FaceIndex f : sm_.faces()) {
+      const int32_t l = face_label[f];
+      if (!IsUntouchedLabel(l) && IsEndFace(l)) regions[l].push_back(f);
+    }
+    for (const auto& [patch, faces] : regions) {
+      const SupportSurface* surface = SurfaceOf(patch);
+      if (surface == nullptr || surface->fit.type != PrimitiveType::kPlane) continue;
+      const auto& plane = std::get<PlaneParams>(surface->fit.params);
+      absl::StatusOr<std::vector<FaceIndex>> rebuilt = RetriangulatePlanarRegion(
+          faces, plane.point, surface->Normal(plane.point), target, patch, face_label, &sm_);
+      if (!rebuilt.ok() && !absl::IsFailedPrecondition(rebuilt.status())) {
+        return rebuilt.status();
+      }
+      if (rebuilt.ok()) result_.statistics.planar_faces_rebuilt++;
+    }
     return absl::OkStatus();
   }
 

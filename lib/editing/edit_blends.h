@@ -69,6 +69,7 @@ struct EditStatistics {
   int64_t kept_vertices = 0;   // input vertices kept bit-identical
   double min_angle_input = 0;  // smallest triangle angle of the whole input, radians
   double min_angle_zone = 0;   // smallest angle of the re-triangulated zone, radians
+  int64_t planar_faces_rebuilt = 0;  // flat end faces triangulated afresh from their border
   // Time per step, ms: targets and trajectories, zone, moving and cutting,
   // remeshing, assembling and checking.
   double trajectories_ms = 0, zone_ms = 0, move_ms = 0, remesh_ms = 0, check_ms = 0;

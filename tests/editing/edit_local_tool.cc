@@ -113,6 +113,29 @@ int main(int argc, char** argv) {
               s.min_angle_input * 180 / M_PI, s.min_angle_zone * 180 / M_PI);
   std::printf("edit steps ms: trajectories %.1f zone %.1f move %.1f remesh %.1f check %.1f\n",
               s.trajectories_ms, s.zone_ms, s.move_ms, s.remesh_ms, s.check_ms);
+  {
+    // Where the zone's smallest angle is (zone faces come last).
+    const Mesh& m = run->edit.mesh;
+    double worst = 1e9;
+    size_t worst_face = 0;
+    for (size_t f = m.faces.size() - s.zone_faces_out; f < m.faces.size(); ++f) {
+      for (int k = 0; k < 3; ++k) {
+        const Eigen::Vector3d p = m.positions[m.faces[f][k]];
+        const Eigen::Vector3d a = (m.positions[m.faces[f][(k + 1) % 3]] - p).normalized();
+        const Eigen::Vector3d b = (m.positions[m.faces[f][(k + 2) % 3]] - p).normalized();
+        const double angle = std::acos(std::clamp(a.dot(b), -1.0, 1.0));
+        if (angle < worst) worst = angle, worst_face = f;
+      }
+    }
+    const Eigen::Vector3d c = blendseg::FaceCentroid(m, worst_face);
+    std::printf("smallest zone angle %.2f deg at face %zu (%.3f %.3f %.3f)\n", worst * 180 / M_PI,
+                worst_face, c.x(), c.y(), c.z());
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Vector3d& p = m.positions[m.faces[worst_face][k]];
+      std::printf("  corner %d: vertex %d (%.4f %.4f %.4f)\n", k, m.faces[worst_face][k], p.x(), p.y(), p.z());
+    }
+  }
+  std::printf("planar end faces rebuilt %lld\n", static_cast<long long>(s.planar_faces_rebuilt));
   for (const StageTiming& t : run->timings) {
     std::printf("  %-22s %8.1f ms\n", std::string(StageName(t.stage)).c_str(), t.ms);
   }
