@@ -18,6 +18,7 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <optional>
 #include <set>
 #include <string>
 
@@ -1396,9 +1397,10 @@ class Editor {
         edge_constrained[e] = true;
         continue;
       }
-      // Only the zone's border is fixed; borders between pieces inside it
-      // may be split and collapsed (the projection keeps their vertices on
-      // the border curves).
+      // Only the zone's border is marked. Borders between pieces inside it
+      // are patch borders to CGAL (face_patch_map), which protect_constraints
+      // keeps from being split or collapsed; SplitLongPieceBorders splits
+      // them to the target first.
       const int32_t l0 = face_label[f0], l1 = face_label[f1];
       if (IsUntouchedLabel(l0) != IsUntouchedLabel(l1)) edge_constrained[e] = true;
     }
@@ -1433,26 +1435,127 @@ class Editor {
     // vertices; clear them before CGAL sees them.
     CollapseShortEdges(edge_constrained, 0.25 * target);
     RemoveCaps(edge_constrained);
+    SplitLongPieceBorders(edge_constrained, face_label, 4.0 / 3.0 * target);
     zone.clear();
     for (FaceIndex f : sm_.faces()) {
       if (!IsUntouchedLabel(face_label[f])) zone.push_back(f);
     }
-    if (options_.remesh_iterations > 0) {
-      try {
-        PMP::isotropic_remeshing(zone, target, sm_,
+    if (absl::Status s = RemeshFaces(zone, target, edge_constrained, vertex_constrained,
+                                     face_label, project);
+        !s.ok()) {
+      return s;
+    }
+    // Narrow balls: their pieces again at their own target, then the two
+    // rings of faces around them between that and the zone's, to grade the
+    // step.
+    std::set<int32_t> zone_labels;
+    for (FaceIndex f : sm_.faces()) {
+      if (!IsUntouchedLabel(face_label[f])) zone_labels.insert(face_label[f]);
+    }
+    const std::map<int32_t, double> narrow = NarrowPieceTargets(zone_labels, target);
+    std::map<int32_t, double> piece_scale;
+    for (const auto& [label, piece_target] : narrow) {
+      piece_scale[label] = piece_target / target;
+      SplitLongPieceBorders(edge_constrained, face_label, 4.0 / 3.0 * piece_target, label);
+      std::vector<FaceIndex> piece;
+      for (FaceIndex f : sm_.faces()) {
+        if (face_label[f] == label) piece.push_back(f);
+      }
+      if (absl::Status s = RemeshFaces(piece, piece_target, edge_constrained, vertex_constrained,
+                                       face_label, project);
+          !s.ok()) {
+        return s;
+      }
+    }
+    if (!narrow.empty()) {
+      std::set<VertexIndex> near_narrow;
+      for (FaceIndex f : sm_.faces()) {
+        if (!narrow.count(face_label[f])) continue;
+        for (VertexIndex v : CGAL::vertices_around_face(sm_.halfedge(f), sm_)) near_narrow.insert(v);
+      }
+      std::vector<FaceIndex> around;
+      for (FaceIndex f : sm_.faces()) {
+        const int32_t l = face_label[f];
+        if (IsUntouchedLabel(l) || narrow.count(l)) continue;
+        bool touches = false;
+        for (VertexIndex v : CGAL::vertices_around_face(sm_.halfedge(f), sm_)) {
+          touches = touches || near_narrow.count(v) > 0;
+        }
+        if (touches) around.push_back(f);
+      }
+      // Two rings: the faces that touch the first ring too.
+      std::set<VertexIndex> ring(near_narrow);
+      for (FaceIndex f : around) {
+        for (VertexIndex v : CGAL::vertices_around_face(sm_.halfedge(f), sm_)) ring.insert(v);
+      }
+      around.clear();
+      for (FaceIndex f : sm_.faces()) {
+        const int32_t l = face_label[f];
+        if (IsUntouchedLabel(l) || narrow.count(l)) continue;
+        bool touches = false;
+        for (VertexIndex v : CGAL::vertices_around_face(sm_.halfedge(f), sm_)) {
+          touches = touches || ring.count(v) > 0;
+        }
+        if (touches) around.push_back(f);
+      }
+      double finest = target;
+      for (const auto& [label, piece_target] : narrow) finest = std::min(finest, piece_target);
+      if (absl::Status s = RemeshFaces(around, std::sqrt(finest * target), edge_constrained,
+                                       vertex_constrained, face_label, project);
+          !s.ok()) {
+        return s;
+      }
+    }
+    CollapseShortEdges(edge_constrained, 0.4 * target, piece_scale);
+    RemoveCaps(edge_constrained);
+    return RebuildPlanarEndFaces(face_label, target);
+  }
+
+  // Target edge lengths for blend and corner pieces whose ball is small
+  // against the zone's target: half the radius (a chord then sags 3 % of
+  // r), at least a quarter of the target. With the zone's target alone a
+  // 1 mm fillet on a 1.2 mm mesh had one row of triangles across, sagging
+  // 0.3 mm, and segmenting the result again missed its radius.
+  std::map<int32_t, double> NarrowPieceTargets(const std::set<int32_t>& labels,
+                                               double target) const {
+    std::map<int32_t, double> out;
+    for (int32_t label : labels) {
+      double radius = 0;
+      if (IsBlendLabel(label)) {
+        const BallSweep& s = new_sweeps_[BlendOfLabel(label)];
+        radius = std::numeric_limits<double>::infinity();
+        for (double r : s.radii) {
+          if (r > 0) radius = std::min(radius, r);
+        }
+      } else if (IsCornerLabel(label)) {
+        radius = CornerBall(label).second;
+      }
+      if (!(radius > 0) || !std::isfinite(radius)) continue;
+      const double piece_target = std::max(0.5 * radius, 0.25 * target);
+      if (piece_target < 0.8 * target) out[label] = piece_target;
+    }
+    return out;
+  }
+
+  template <typename Projection>
+  absl::Status RemeshFaces(const std::vector<FaceIndex>& faces, double target,
+                           SurfaceMesh::Property_map<EdgeIndex, bool> edge_constrained,
+                           SurfaceMesh::Property_map<VertexIndex, bool> vertex_constrained,
+                           SurfaceMesh::Property_map<FaceIndex, int32_t> face_label,
+                           const Projection& project) {
+    if (faces.empty() || options_.remesh_iterations == 0) return absl::OkStatus();
+    try {
+      PMP::isotropic_remeshing(faces, target, sm_,
                                CGAL::parameters::number_of_iterations(options_.remesh_iterations)
                                    .edge_is_constrained_map(edge_constrained)
                                    .vertex_is_constrained_map(vertex_constrained)
                                    .protect_constraints(true)
                                    .face_patch_map(face_label)
                                    .projection_functor(project));
-      } catch (const std::exception& e) {
-        return absl::InternalError(absl::StrCat("re-triangulating the edit zone failed: ", e.what()));
-      }
+    } catch (const std::exception& e) {
+      return absl::InternalError(absl::StrCat("re-triangulating the edit zone failed: ", e.what()));
     }
-    CollapseShortEdges(edge_constrained, 0.4 * target);
-    RemoveCaps(edge_constrained);
-    return RebuildPlanarEndFaces(face_label, target);
+    return absl::OkStatus();
   }
 
   // The inside of a flat end face is rebuilt from its moved border: where
@@ -1480,6 +1583,53 @@ class Editor {
     return absl::OkStatus();
   }
 
+  // Piece borders inside the zone longer than `max_length` are halved,
+  // the new vertex put onto the border curve, until none is longer: CGAL
+  // does not split them (see Remesh), and a corner sphere shrunk from a
+  // coarse input would otherwise keep its few large triangles (0.34 % of
+  // the diagonal on rounded_block x0.5).
+  // With `only_label`, only the borders of that piece.
+  void SplitLongPieceBorders(SurfaceMesh::Property_map<EdgeIndex, bool> edge_constrained,
+                             SurfaceMesh::Property_map<FaceIndex, int32_t> face_label,
+                             double max_length, std::optional<int32_t> only_label = {}) {
+    for (int pass = 0; pass < 8; ++pass) {
+      std::vector<EdgeIndex> long_edges;
+      for (EdgeIndex e : sm_.edges()) {
+        if (edge_constrained[e] || sm_.is_border(e)) continue;
+        const auto h = sm_.halfedge(e);
+        const int32_t l0 = face_label[sm_.face(h)], l1 = face_label[sm_.face(sm_.opposite(h))];
+        if (l0 == l1 || IsUntouchedLabel(l0) || IsUntouchedLabel(l1)) continue;
+        if (only_label && l0 != *only_label && l1 != *only_label) continue;
+        if ((ToVector(sm_.point(sm_.source(h))) - ToVector(sm_.point(sm_.target(h)))).norm() >
+            max_length) {
+          long_edges.push_back(e);
+        }
+      }
+      if (long_edges.empty()) return;
+      for (EdgeIndex e : long_edges) {
+        const auto h = sm_.halfedge(e);
+        const auto o = sm_.opposite(h);
+        const FaceIndex f0 = sm_.face(h), f1 = sm_.face(o);
+        const int32_t l0 = face_label[f0], l1 = face_label[f1];
+        const Eigen::Vector3d mid =
+            0.5 * (ToVector(sm_.point(sm_.source(h))) + ToVector(sm_.point(sm_.target(h))));
+        std::vector<int32_t> labels;
+        AddLabel(&labels, l0);
+        AddLabel(&labels, l1);
+        // split_edge: h now starts at the new vertex, `to_new` ends there.
+        const auto to_new = CGAL::Euler::split_edge(h, sm_);
+        sm_.point(sm_.target(to_new)) = ToPoint(ProjectOntoLabels(mid, labels));
+        // Each side is a quad now; join the new vertex to its far corner.
+        const auto cut0 = CGAL::Euler::split_face(to_new, sm_.next(h), sm_);
+        face_label[sm_.face(cut0)] = l0;
+        face_label[sm_.face(sm_.opposite(cut0))] = l0;
+        const auto cut1 = CGAL::Euler::split_face(o, sm_.next(sm_.opposite(to_new)), sm_);
+        face_label[sm_.face(cut1)] = l1;
+        face_label[sm_.face(sm_.opposite(cut1))] = l1;
+      }
+    }
+  }
+
   // Labels of the faces around a vertex.
   std::vector<int32_t> LabelsAround(VertexIndex v) const {
     auto face_label = sm_.property_map<FaceIndex, int32_t>("f:label").first;
@@ -1493,16 +1643,27 @@ class Editor {
   // Edges much shorter than the target (left where piece borders meet)
   // collapse onto the endpoint on more borders; never at the zone border,
   // never when a face around would turn over.
+  // `piece_scale` shrinks min_length on the faces of pieces meshed finer
+  // than the zone (see NarrowPieceTargets).
   void CollapseShortEdges(SurfaceMesh::Property_map<EdgeIndex, bool> edge_constrained,
-                          double min_length) {
+                          double min_length,
+                          const std::map<int32_t, double>& piece_scale = {}) {
+    auto face_label = sm_.property_map<FaceIndex, int32_t>("f:label").first;
+    auto scale_of = [&](FaceIndex f) {
+      if (f == SurfaceMesh::null_face()) return 1.0;
+      auto it = piece_scale.find(face_label[f]);
+      return it == piece_scale.end() ? 1.0 : it->second;
+    };
     for (int pass = 0; pass < 4; ++pass) {
       int collapsed = 0;
       std::vector<EdgeIndex> short_edges;
       for (EdgeIndex e : sm_.edges()) {
         if (edge_constrained[e]) continue;
         const auto h = sm_.halfedge(e);
+        const double scale =
+            std::min(scale_of(sm_.face(h)), scale_of(sm_.face(sm_.opposite(h))));
         if ((ToVector(sm_.point(sm_.source(h))) - ToVector(sm_.point(sm_.target(h)))).norm() <
-            min_length) {
+            scale * min_length) {
           short_edges.push_back(e);
         }
       }

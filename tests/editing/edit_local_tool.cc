@@ -36,16 +36,18 @@ void OneSided(const blendseg::Mesh& a, const blendseg::Mesh& b, const char* what
   Tree tree(faces(sb).first, faces(sb).second, sb);
   double mx = 0, sum = 0;
   size_t n = 0;
+  Eigen::Vector3d where = Eigen::Vector3d::Zero();
   auto probe = [&](const Eigen::Vector3d& p) {
     const double d = std::sqrt(tree.squared_distance(K::Point_3(p.x(), p.y(), p.z())));
+    if (d > mx) where = p;
     mx = std::max(mx, d);
     sum += d;
     ++n;
   };
   for (const auto& p : a.positions) probe(p);
   for (size_t f = 0; f < a.faces.size(); ++f) probe(blendseg::FaceCentroid(a, f));
-  std::printf("%s: max %.5f (%.4f %%)  mean %.6f (%.5f %%)\n", what, mx, 100 * mx / diag, sum / n,
-              100 * sum / n / diag);
+  std::printf("%s: max %.5f (%.4f %%) at (%.3f %.3f %.3f)  mean %.6f (%.5f %%)\n", what, mx,
+              100 * mx / diag, where.x(), where.y(), where.z(), sum / n, 100 * sum / n / diag);
 }
 }  // namespace
 
