@@ -1508,6 +1508,10 @@ class Editor {
     }
     CollapseShortEdges(edge_constrained, 0.4 * target, piece_scale);
     RemoveCaps(edge_constrained);
+    if (SplitUnderCaps(edge_constrained, face_label) > 0) {
+      CollapseShortEdges(edge_constrained, 0.4 * target, piece_scale);
+      RemoveCaps(edge_constrained);
+    }
     return RebuildPlanarEndFaces(face_label, target);
   }
 
@@ -1608,26 +1612,68 @@ class Editor {
       if (long_edges.empty()) return;
       for (EdgeIndex e : long_edges) {
         const auto h = sm_.halfedge(e);
-        const auto o = sm_.opposite(h);
-        const FaceIndex f0 = sm_.face(h), f1 = sm_.face(o);
-        const int32_t l0 = face_label[f0], l1 = face_label[f1];
-        const Eigen::Vector3d mid =
-            0.5 * (ToVector(sm_.point(sm_.source(h))) + ToVector(sm_.point(sm_.target(h))));
-        std::vector<int32_t> labels;
-        AddLabel(&labels, l0);
-        AddLabel(&labels, l1);
-        // split_edge: h now starts at the new vertex, `to_new` ends there.
-        const auto to_new = CGAL::Euler::split_edge(h, sm_);
-        sm_.point(sm_.target(to_new)) = ToPoint(ProjectOntoLabels(mid, labels));
-        // Each side is a quad now; join the new vertex to its far corner.
-        const auto cut0 = CGAL::Euler::split_face(to_new, sm_.next(h), sm_);
-        face_label[sm_.face(cut0)] = l0;
-        face_label[sm_.face(sm_.opposite(cut0))] = l0;
-        const auto cut1 = CGAL::Euler::split_face(o, sm_.next(sm_.opposite(to_new)), sm_);
-        face_label[sm_.face(cut1)] = l1;
-        face_label[sm_.face(sm_.opposite(cut1))] = l1;
+        SplitPieceBorder(h, 0.5 * (ToVector(sm_.point(sm_.source(h))) +
+                                   ToVector(sm_.point(sm_.target(h)))),
+                         face_label);
       }
     }
+  }
+
+  // Splits the piece border edge of h (two zone faces of different pieces)
+  // at `near`, put onto the border curve, and joins the new vertex to the
+  // far corners of both faces.
+  void SplitPieceBorder(SurfaceMesh::Halfedge_index h, const Eigen::Vector3d& near,
+                        SurfaceMesh::Property_map<FaceIndex, int32_t> face_label) {
+    const auto o = sm_.opposite(h);
+    const int32_t l0 = face_label[sm_.face(h)], l1 = face_label[sm_.face(o)];
+    std::vector<int32_t> labels;
+    AddLabel(&labels, l0);
+    AddLabel(&labels, l1);
+    // split_edge: h now starts at the new vertex, `to_new` ends there.
+    const auto to_new = CGAL::Euler::split_edge(h, sm_);
+    sm_.point(sm_.target(to_new)) = ToPoint(ProjectOntoLabels(near, labels));
+    // Each side is a quad now; join the new vertex to its far corner.
+    const auto cut0 = CGAL::Euler::split_face(to_new, sm_.next(h), sm_);
+    face_label[sm_.face(cut0)] = l0;
+    face_label[sm_.face(sm_.opposite(cut0))] = l0;
+    const auto cut1 = CGAL::Euler::split_face(o, sm_.next(sm_.opposite(to_new)), sm_);
+    face_label[sm_.face(cut1)] = l1;
+    face_label[sm_.face(sm_.opposite(cut1))] = l1;
+  }
+
+  // A cap whose long edge is a piece border (a crease, a contact curve)
+  // cannot be flipped away: the flip would cut the border. Its border edge
+  // is split under the wide corner instead, so that the wide corner is one
+  // short edge from the border and collapses onto it. Returns the splits.
+  int SplitUnderCaps(SurfaceMesh::Property_map<EdgeIndex, bool> edge_constrained,
+                     SurfaceMesh::Property_map<FaceIndex, int32_t> face_label) {
+    std::vector<std::pair<SurfaceMesh::Halfedge_index, Eigen::Vector3d>> splits;
+    std::set<EdgeIndex> taken;
+    for (FaceIndex f : sm_.faces()) {
+      if (IsUntouchedLabel(face_label[f])) continue;
+      auto h = sm_.halfedge(f);
+      for (int k = 0; k < 3; ++k, h = sm_.next(h)) {
+        // h's target is the corner; the edge opposite it is prev(h).
+        const VertexIndex corner = sm_.target(h);
+        const auto opposite_edge = sm_.prev(h);
+        const EdgeIndex e = sm_.edge(opposite_edge);
+        if (edge_constrained[e] || sm_.is_border(e) || taken.count(e)) continue;
+        const FaceIndex g = sm_.face(sm_.opposite(opposite_edge));
+        if (face_label[g] == face_label[f] || IsUntouchedLabel(face_label[g])) continue;
+        const Eigen::Vector3d p = ToVector(sm_.point(corner));
+        const Eigen::Vector3d a = ToVector(sm_.point(sm_.source(opposite_edge)));
+        const Eigen::Vector3d b = ToVector(sm_.point(sm_.target(opposite_edge)));
+        const double cos_corner = (a - p).dot(b - p) / std::max((a - p).norm() * (b - p).norm(), 1e-300);
+        if (cos_corner > -0.5) continue;  // below 120 degrees
+        if (LabelsAround(corner).size() != 1) continue;  // the corner is on a border itself
+        const double t = (p - a).dot(b - a) / (b - a).squaredNorm();
+        if (t < 0.2 || t > 0.8) continue;
+        taken.insert(e);
+        splits.push_back({opposite_edge, a + t * (b - a)});
+      }
+    }
+    for (const auto& [h, foot] : splits) SplitPieceBorder(h, foot, face_label);
+    return static_cast<int>(splits.size());
   }
 
   // Labels of the faces around a vertex.

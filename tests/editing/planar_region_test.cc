@@ -10,6 +10,7 @@
 #include <vector>
 
 #include <CGAL/Polygon_mesh_processing/self_intersections.h>
+#include <Eigen/Geometry>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
