@@ -81,7 +81,7 @@ add_library(blendseg_editing STATIC
   editing/planar_region.cc
   editing/support_surface.cc)
 target_link_libraries(blendseg_editing PUBLIC blendseg_fitting blendseg_patches blendseg_mesh blendseg_common
-                      PRIVATE CGAL::CGAL TBB::tbb)
+                      PRIVATE absl::flat_hash_map absl::flat_hash_set CGAL::CGAL TBB::tbb)
 
 add_library(blendseg_pipeline STATIC
   pipeline/edit.cc

@@ -27,14 +27,15 @@ PolylinePoint NearestOnPolyline(const std::vector<Eigen::Vector3d>& nodes, bool 
     const double len2 = ab.squaredNorm();
     const double t = len2 > 0 ? std::clamp((p - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
     const Eigen::Vector3d q = a + t * ab;
-    const double d = (p - q).norm();
-    if (d < best.distance) {
+    const double d2 = (p - q).squaredNorm();  // best.distance holds squares until the end
+    if (d2 < best.distance) {
       best.point = q;
       best.segment = s;
       best.fraction = t;
-      best.distance = d;
+      best.distance = d2;
     }
   }
+  best.distance = std::sqrt(best.distance);
   return best;
 }
 

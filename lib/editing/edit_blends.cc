@@ -29,6 +29,8 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include "absl/container/flat_hash_map.h"
+#include "absl/container/flat_hash_set.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "editing/ball_sweep.h"
@@ -1918,10 +1920,10 @@ class Editor {
   std::map<std::array<int64_t, 3>, std::vector<int32_t>> vertex_grid_;
   // Edges of zone triangles that are not inside an end face (only those
   // can cross a border: an end face is one flat piece).
-  std::set<std::pair<int32_t, int32_t>> sweep_edges_, end_edges_;
+  absl::flat_hash_set<std::pair<int32_t, int32_t>> sweep_edges_, end_edges_;
   std::vector<std::array<int32_t, 2>> corner_of_end_;
   std::vector<Eigen::Vector3d> sweep_box_min_, sweep_box_max_;  // of each new trajectory  // per target and end: corner id or -1
-  std::map<std::pair<int32_t, int32_t>, int32_t> border_points_;
+  absl::flat_hash_map<std::pair<int32_t, int32_t>, int32_t> border_points_;
   std::vector<Triangle> zone_triangles_;
   std::vector<int32_t> zone_labels_;
   SurfaceMesh sm_;
