@@ -39,14 +39,99 @@ PolylinePoint NearestOnPolyline(const std::vector<Eigen::Vector3d>& nodes, bool 
   return best;
 }
 
-SweepLocation LocateOnSweep(const BallSweep& sweep, const Eigen::Vector3d& p) {
+namespace {
+
+// Uniform Catmull-Rom on the segment p1..p2 (neighbours p0, p3) at t, with
+// its first and second derivatives.
+template <typename T>
+void CatmullRom(const T& p0, const T& p1, const T& p2, const T& p3, double t, T* c, T* d1,
+                T* d2) {
+  const T a = 2.0 * p1;
+  const T b = p2 - p0;
+  const T q = 2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3;
+  const T r = -1.0 * p0 + 3.0 * p1 - 3.0 * p2 + p3;
+  *c = 0.5 * (a + t * b + t * t * q + t * t * t * r);
+  *d1 = 0.5 * (b + 2.0 * t * q + 3.0 * t * t * r);
+  *d2 = 0.5 * (2.0 * q + 6.0 * t * r);
+}
+
+}  // namespace
+
+TrajectoryPoint NearestOnTrajectory(const BallSweep& sweep, const Eigen::Vector3d& p) {
   const PolylinePoint near = NearestOnPolyline(sweep.nodes, sweep.closed, p);
   const int n = static_cast<int>(sweep.nodes.size());
+  TrajectoryPoint out;
+  out.centre = near.point;
+  out.distance = near.distance;
+  if (n == 1) {
+    out.radius = sweep.radii[0];
+    return out;
+  }
+  const int s = near.segment;
+  out.radius = (1 - near.fraction) * sweep.radii[s] + near.fraction * sweep.radii[(s + 1) % n];
+  if (n < 3) return out;
+  // The nodes solve the tangency exactly; the chords between them cut
+  // inside a curved trajectory (by 0.011 mm on a 70-node ring of radius
+  // 11, more than the segmentation's fit tolerance). A cubic through the
+  // neighbouring nodes follows the curve to fourth order.
+  auto node = [&](int i) -> const Eigen::Vector3d& { return sweep.nodes[(i + n) % n]; };
+  auto radius = [&](int i) { return sweep.radii[(i + n) % n]; };
+  const int segments = sweep.closed ? n : n - 1;
+  // The segment's Catmull-Rom control points (straight on past an open end).
+  Eigen::Vector3d c0, c1, c2, c3;
+  double r0, r1, r2, r3;
+  auto controls = [&](int seg) {
+    c1 = node(seg), c2 = node(seg + 1), r1 = radius(seg), r2 = radius(seg + 1);
+    if (sweep.closed || seg > 0) {
+      c0 = node(seg - 1), r0 = radius(seg - 1);
+    } else {
+      c0 = 2.0 * c1 - c2, r0 = 2.0 * r1 - r2;
+    }
+    if (sweep.closed || seg + 2 < n) {
+      c3 = node(seg + 2), r3 = radius(seg + 2);
+    } else {
+      c3 = 2.0 * c2 - c1, r3 = 2.0 * r2 - r1;
+    }
+  };
+  int seg = s;
+  controls(seg);
+  double t = near.fraction;
+  Eigen::Vector3d c, d1, d2;
+  // Newton on (C(t) - p) . C'(t) = 0; past a segment's end it goes on in the
+  // next one (from outside a bend the polyline's nearest point is a node,
+  // while the curve's is beyond it).
+  for (int it = 0, hops = 0; it < 8; ++it) {
+    CatmullRom(c0, c1, c2, c3, t, &c, &d1, &d2);
+    const double f = (c - p).dot(d1);
+    const double df = d1.squaredNorm() + (c - p).dot(d2);
+    if (!(df > 0)) break;
+    const double next = t - f / df;
+    if (next > 1 && hops < 2 && (sweep.closed || seg + 1 < segments)) {
+      seg = (seg + 1) % segments, t = 0, ++hops;
+      controls(seg);
+    } else if (next < 0 && hops < 2 && (sweep.closed || seg > 0)) {
+      seg = (seg + segments - 1) % segments, t = 1, ++hops;
+      controls(seg);
+    } else {
+      t = std::clamp(next, 0.0, 1.0);
+    }
+  }
+  CatmullRom(c0, c1, c2, c3, t, &c, &d1, &d2);
+  double r, dr1, dr2;
+  CatmullRom(r0, r1, r2, r3, t, &r, &dr1, &dr2);
+  // (The cubic can be farther than the chord: from inside a ring the
+  // chord is nearer than the ring itself.)
+  out.centre = c;
+  out.distance = (p - c).norm();
+  out.radius = std::max(r, 0.0);
+  return out;
+}
+
+SweepLocation LocateOnSweep(const BallSweep& sweep, const Eigen::Vector3d& p) {
+  const TrajectoryPoint near = NearestOnTrajectory(sweep, p);
   SweepLocation loc;
-  loc.centre = near.point;
-  loc.radius = n == 1 ? sweep.radii[0]
-                      : (1 - near.fraction) * sweep.radii[near.segment] +
-                            near.fraction * sweep.radii[(near.segment + 1) % n];
+  loc.centre = near.centre;
+  loc.radius = near.radius;
   loc.distance = near.distance;
   const SupportSurface& s1 = *sweep.support[0];
   const SupportSurface& s2 = *sweep.support[1];

@@ -42,6 +42,16 @@ struct SweepLocation {
   double material_distance = 0;
 };
 
+// The nearest point of the trajectory: the nearest point of the node
+// polyline, refined on the Catmull-Rom cubic through the nodes around it;
+// the radius interpolated the same way.
+struct TrajectoryPoint {
+  Eigen::Vector3d centre;
+  double radius = 0;
+  double distance = 0;  // |p - centre|
+};
+TrajectoryPoint NearestOnTrajectory(const BallSweep& sweep, const Eigen::Vector3d& p);
+
 // LocateOnSweep finds the nearest trajectory point and classifies p.
 SweepLocation LocateOnSweep(const BallSweep& sweep, const Eigen::Vector3d& p);
 

@@ -269,5 +269,39 @@ TEST(BallSweepTest, WedgeEndsAtTheSupports) {
   EXPECT_NE(LocateOnSweep(sweep, Eigen::Vector3d(5, 2, -10)).piece, 2);
 }
 
+// A ring trajectory of 48 nodes on a circle of radius 10: its chords cut
+// 0.021 inside the circle. The trajectory point must follow the circle
+// (points inside the ring, where a concave fillet lies, and outside it),
+// not the chords, and the radius profile must follow the nodes' smoothly.
+TEST(BallSweepTest, TrajectoryFollowsTheCurveBetweenNodes) {
+  BallSweep ring;
+  ring.closed = true;
+  const int n = 48;
+  for (int i = 0; i < n; ++i) {
+    const double a = 2 * M_PI * i / n;
+    ring.nodes.push_back(Eigen::Vector3d(10 * std::cos(a), 10 * std::sin(a), 3));
+    ring.radii.push_back(2 + std::cos(a));
+  }
+  double worst_chord = 0, worst = 0, worst_radius = 0;
+  for (int k = 0; k < 97; ++k) {
+    const double a = 2 * M_PI * (k + 0.37) / 97;
+    const Eigen::Vector3d dir(std::cos(a), std::sin(a), 0);
+    for (double r : {4.0, 9.0, 12.0}) {
+      const Eigen::Vector3d p = r * dir + Eigen::Vector3d(0, 0, 5);
+      const double exact = std::hypot(r - 10, 2.0);  // to the circle at z = 3
+      const TrajectoryPoint t = NearestOnTrajectory(ring, p);
+      worst = std::max(worst, std::abs(t.distance - exact));
+      worst_chord = std::max(worst_chord,
+                             std::abs(NearestOnPolyline(ring.nodes, true, p).distance - exact));
+      worst_radius = std::max(worst_radius, std::abs(t.radius - (2 + std::cos(a))));
+    }
+  }
+  std::printf("distance error: chords %.2e, trajectory %.2e; radius error %.2e\n", worst_chord,
+              worst, worst_radius);
+  EXPECT_GT(worst_chord, 0.015);  // what the chords alone give
+  EXPECT_LT(worst, 0.01 * worst_chord);
+  EXPECT_LT(worst_radius, 1e-3);
+}
+
 }  // namespace
 }  // namespace blendseg

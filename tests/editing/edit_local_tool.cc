@@ -107,6 +107,9 @@ int main(int argc, char** argv) {
   for (const EditedBlend& b : run->edit.blends) {
     std::printf("blend %d: r %.4f -> %.4f, supports %d %d, %zu nodes\n", b.patch_id, b.old_radius,
                 b.new_radius, b.supports[0], b.supports[1], b.trajectory.size());
+    if (std::getenv("NODES")) {
+      for (const Eigen::Vector3d& c : b.trajectory) std::printf("  node %.5f %.5f %.5f\n", c.x(), c.y(), c.z());
+    }
   }
   const EditStatistics& s = run->edit.statistics;
   std::printf("zone faces %lld -> %lld, kept vertices %lld / %zu, min angle input %.2f zone %.2f deg\n",
