@@ -46,6 +46,12 @@ constexpr PrimitiveType kAllTypes[] = {PrimitiveType::kPlane, PrimitiveType::kSp
 constexpr PrimitiveType kCheapTypes[] = {PrimitiveType::kPlane, PrimitiveType::kSphere,
                                          PrimitiveType::kCylinder};
 constexpr int kMinFacesToFit = 3;
+// SplitBySeeds: seeds per piece, faces per seed disc, the share of the
+// piece's area a grown region must cover, and regions taken per piece.
+constexpr int kSeeds = 24;
+constexpr size_t kSeedDiscFaces = 16;
+constexpr double kSeededMinAreaFraction = 0.2;
+constexpr int kMaxSeededRegions = 8;
 // Face lists at least this long are tested against a primitive in parallel.
 constexpr size_t kParallelFaces = 2048;
 // Samples of at least this many points are fitted to several types in
@@ -726,13 +732,18 @@ class Refiner {
   }
 
   // Splits an unfitted piece at sharp edges, then at stage-1 class changes,
-  // and fits the parts; returns the pieces, each with its fit or none.
+  // then by primitives grown from seeds (SplitBySeeds), and fits the parts;
+  // returns the pieces, each with its fit or none.
   void SplitAndFit(std::vector<int32_t> faces, int depth,
                    std::vector<std::pair<std::vector<int32_t>, std::optional<PrimitiveFit>>>* out) {
     std::optional<PrimitiveFit> fit;
     if (!Cancelled()) fit = FitAndChoose(faces, 0, 3);
-    if (fit || depth >= 2 || faces.size() < 2 || Cancelled()) {
+    if (fit || depth > 2 || faces.size() < 2 || Cancelled()) {
       out->emplace_back(std::move(faces), std::move(fit));
+      return;
+    }
+    if (depth == 2) {
+      SplitBySeeds(std::move(faces), out);
       return;
     }
     // Label the piece's faces, then split along the chosen criterion.
@@ -746,6 +757,162 @@ class Refiner {
     std::vector<std::vector<int32_t>> split(num_parts);
     for (size_t i = 0; i < faces.size(); ++i) split[parts[i]].push_back(faces[i]);
     for (std::vector<int32_t>& part : split) SplitAndFit(std::move(part), depth + 1, out);
+  }
+
+  // The last split, for a piece whose surfaces meet smoothly and share a
+  // stage-1 class: a boss's cylinder between its two fillets, when no
+  // superfacet held the cylinder alone, is one piece with them and fits
+  // nothing. Discs around seeds spread over the piece are fitted, each fit
+  // grows over the piece's faces it fits, and the largest grown region is
+  // taken when it covers kSeededMinAreaFraction of the piece; the rest is
+  // split again. A variable-radius fillet fits a primitive only on small
+  // discs, so it stays whole.
+  void SplitBySeeds(std::vector<int32_t> faces,
+                    std::vector<std::pair<std::vector<int32_t>, std::optional<PrimitiveFit>>>* out) {
+    std::vector<std::vector<int32_t>> todo = {std::move(faces)};
+    bool first = true;  // SplitAndFit has fitted the whole piece already
+    for (int taken = 0; !todo.empty();) {
+      std::vector<int32_t> piece = std::move(todo.back());
+      todo.pop_back();
+      std::optional<PrimitiveFit> fit;
+      if (!first && !Cancelled()) fit = FitAndChoose(piece, 0, 3);
+      first = false;
+      std::optional<std::pair<std::vector<int32_t>, PrimitiveFit>> grown;
+      if (!fit && taken < kMaxSeededRegions && !Cancelled()) grown = LargestSeededRegion(piece);
+      if (!grown) {
+        out->emplace_back(std::move(piece), std::move(fit));
+        continue;
+      }
+      ++taken;
+      // The rest of the piece, by connected parts.
+      absl::flat_hash_map<int32_t, int32_t> rest;  // face -> part, -1 until found
+      {
+        std::vector<int32_t> sorted = grown->first;
+        std::sort(sorted.begin(), sorted.end());
+        for (int32_t f : piece) {
+          if (!std::binary_search(sorted.begin(), sorted.end(), f)) rest[f] = -1;
+        }
+      }
+      int32_t parts = 0;
+      std::vector<int32_t> stack;
+      for (int32_t seed : piece) {
+        auto it = rest.find(seed);
+        if (it == rest.end() || it->second >= 0) continue;
+        it->second = parts;
+        stack.push_back(seed);
+        while (!stack.empty()) {
+          const int32_t f = stack.back();
+          stack.pop_back();
+          for (int k = 0; k < 3; ++k) {
+            auto g = rest.find(graph_.Neighbour(f, k));
+            if (g == rest.end() || g->second >= 0) continue;
+            g->second = parts;
+            stack.push_back(g->first);
+          }
+        }
+        ++parts;
+      }
+      std::vector<std::vector<int32_t>> split(parts);
+      for (int32_t f : piece) {
+        auto it = rest.find(f);
+        if (it != rest.end()) split[it->second].push_back(f);
+      }
+      for (std::vector<int32_t>& part : split) todo.push_back(std::move(part));
+      std::sort(grown->first.begin(), grown->first.end());
+      out->emplace_back(std::move(grown->first), std::move(grown->second));
+    }
+  }
+
+  // The largest region of `piece` (ascending) that one primitive, fitted on
+  // a disc of kSeedDiscFaces faces around one of kSeeds seeds (farthest
+  // points), fits when grown from the disc; none when it covers less than
+  // kSeededMinAreaFraction of the piece's area.
+  std::optional<std::pair<std::vector<int32_t>, PrimitiveFit>> LargestSeededRegion(
+      const std::vector<int32_t>& piece) const {
+    if (piece.size() < 2 * kSeedDiscFaces) return std::nullopt;
+    absl::flat_hash_map<int32_t, int32_t> index;
+    double piece_area = 0;
+    Vec3 centre = Vec3::Zero();
+    for (size_t i = 0; i < piece.size(); ++i) {
+      index[piece[i]] = static_cast<int32_t>(i);
+      piece_area += area_[piece[i]];
+      centre += area_[piece[i]] * centroid_[piece[i]];
+    }
+    if (!(piece_area > 0)) return std::nullopt;
+    centre /= piece_area;
+    // Seeds: the face nearest the centre, then farthest points.
+    std::vector<double> nearest(piece.size(), kInfinity);
+    size_t next = 0;
+    for (size_t i = 0; i < piece.size(); ++i) {
+      if ((centroid_[piece[i]] - centre).squaredNorm() <
+          (centroid_[piece[next]] - centre).squaredNorm()) {
+        next = i;
+      }
+    }
+    std::optional<std::pair<std::vector<int32_t>, PrimitiveFit>> best;
+    double best_area = kSeededMinAreaFraction * piece_area;
+    std::vector<int32_t> visited(piece.size(), -1);  // seed that reached face i
+    for (int seed = 0; seed < kSeeds && !Cancelled(); ++seed) {
+      for (size_t i = 0; i < piece.size(); ++i) {
+        nearest[i] = std::min(nearest[i], (centroid_[piece[i]] - centroid_[piece[next]]).squaredNorm());
+      }
+      // The disc: breadth-first from the seed inside the piece.
+      std::vector<int32_t> disc = {piece[next]};
+      visited[next] = 2 * seed;
+      for (size_t head = 0; head < disc.size() && disc.size() < kSeedDiscFaces; ++head) {
+        for (int k = 0; k < 3 && disc.size() < kSeedDiscFaces; ++k) {
+          auto it = index.find(graph_.Neighbour(disc[head], k));
+          if (it == index.end() || visited[it->second] == 2 * seed) continue;
+          visited[it->second] = 2 * seed;
+          disc.push_back(it->first);
+        }
+      }
+      // The next seed: the face farthest from the seeds so far.
+      next = static_cast<size_t>(std::max_element(nearest.begin(), nearest.end()) - nearest.begin());
+      std::sort(disc.begin(), disc.end());
+      const std::optional<PrimitiveFit> fit = FitAndChoose(disc, 0, 3);
+      if (!fit) continue;
+      // Grow over the faces the fit fits, from the disc's; refit on what
+      // grew and grow again while it gains (a fit from a small disc drifts
+      // off the surface within a few disc widths).
+      std::vector<int32_t> region;
+      double area = 0;
+      PrimitiveFit current = *fit;
+      for (int refit = 0; refit < 10; ++refit) {
+        std::vector<int32_t> grown_faces;
+        const int32_t mark = 2 * seed + 1 + 2 * kSeeds * (refit + 1);
+        for (int32_t f : refit == 0 ? disc : region) {
+          if (visited[index.at(f)] != mark && Fits(f, current)) {
+            grown_faces.push_back(f);
+            visited[index.at(f)] = mark;
+          }
+        }
+        double grown_area = 0;
+        for (size_t head = 0; head < grown_faces.size(); ++head) {
+          grown_area += area_[grown_faces[head]];
+          for (int k = 0; k < 3; ++k) {
+            auto it = index.find(graph_.Neighbour(grown_faces[head], k));
+            if (it == index.end() || visited[it->second] == mark) continue;
+            if (!Fits(it->first, current)) continue;
+            visited[it->second] = mark;
+            grown_faces.push_back(it->first);
+          }
+        }
+        if (grown_area <= area) break;
+        region = std::move(grown_faces);
+        area = grown_area;
+        std::vector<int32_t> sorted = region;
+        std::sort(sorted.begin(), sorted.end());
+        std::optional<PrimitiveFit> better = FitAndChoose(sorted, 0, 3);
+        if (!better) break;
+        current = *better;
+      }
+      if (area > best_area && region.size() < piece.size()) {
+        best_area = area;
+        best.emplace(std::move(region), current);
+      }
+    }
+    return best;
   }
 
   // Connected parts of `faces` (ascending) separated by sharp arcs
