@@ -1331,6 +1331,8 @@ class Editor {
     for (size_t v = 0; v < d.size(); ++v) d[v] = positions_[v] - mesh_.positions[v];
     for (int32_t v : free) d[v].setZero();
     for (int it = 0; it < 500; ++it) {
+      // Cancelled: stop here, MoveZone returns the status right after.
+      if (it % 50 == 49 && !context_.Check(Stage::kEdit).ok()) return;
       double change = 0;
       for (int32_t v : free) {
         Eigen::Vector3d sum = Eigen::Vector3d::Zero();
@@ -1447,6 +1449,8 @@ class Editor {
         !s.ok()) {
       return s;
     }
+    // CGAL's remeshing cannot be interrupted; a cancelled job stops after it.
+    if (absl::Status s = context_.Check(Stage::kEdit); !s.ok()) return s;
     // Narrow balls: their pieces again at their own target, then the two
     // rings of faces around them between that and the zone's, to grade the
     // step.
@@ -1468,6 +1472,7 @@ class Editor {
           !s.ok()) {
         return s;
       }
+      if (absl::Status s = context_.Check(Stage::kEdit); !s.ok()) return s;
     }
     if (!narrow.empty()) {
       std::set<VertexIndex> near_narrow;
