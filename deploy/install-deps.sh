@@ -15,7 +15,10 @@ set -euo pipefail
 # health.proto for the health client; python3-numpy runs the evaluator
 # (/work/shared/tools/eval). prometheus-cpp-dev serves the server's /metrics
 # endpoint; python3-yaml runs the Kubernetes manifest check
-# (deploy/check-k8s.sh).
+# (deploy/check-k8s.sh). Fuzzing (deploy/fuzz.sh, which deploy/test.sh runs):
+# clang, its libFuzzer and sanitizer runtimes (libclang-rt-14-dev; clang
+# 14 is bookworm's) and llvm-14 for llvm-symbolizer, which names the frames
+# of a crash's stack.
 PACKAGES=(
   build-essential
   cmake
@@ -40,6 +43,9 @@ PACKAGES=(
   python3-numpy
   prometheus-cpp-dev
   python3-yaml
+  clang
+  libclang-rt-14-dev
+  llvm-14
 )
 
 if [[ "${1:-}" == "--print" ]]; then

@@ -20,6 +20,7 @@
 #include "draco/compression/decode.h"
 #include "draco/compression/encode.h"
 #include "draco/core/decoder_buffer.h"
+#include "draco/core/draco_types.h"
 #include "draco/core/encoder_buffer.h"
 #include "draco/mesh/mesh.h"
 
@@ -274,6 +275,17 @@ absl::StatusOr<Mesh> Decode(std::string_view bytes) {
     return absl::InvalidArgumentError(
         absl::StrCat("Draco: the position attribute has ",
                      static_cast<int>(attribute->num_components()), " components; 3 expected"));
+  }
+  // Draco reads a DT_BOOL value through a C++ bool, so a stored byte other
+  // than 0/1 would be undefined behaviour (a 78-byte fuzz input), and boolean
+  // coordinates mean nothing: only integer and floating-point types are read.
+  const draco::DataType data_type = attribute->data_type();
+  if (data_type < draco::DT_INT8 || data_type > draco::DT_FLOAT64) {
+    const std::string name = data_type == draco::DT_BOOL
+                                 ? std::string("bool")
+                                 : absl::StrCat(static_cast<int>(data_type));
+    return absl::InvalidArgumentError(absl::StrCat("Draco: the position attribute has data type ",
+                                                   name, "; integer or floating-point expected"));
   }
   if (!attribute->is_mapping_identity() && attribute->indices_map_size() < num_points) {
     return absl::InvalidArgumentError(

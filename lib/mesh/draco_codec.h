@@ -35,7 +35,8 @@ absl::StatusOr<std::string> EncodeDraco(const Mesh& mesh, const DracoEncodeOptio
 // DecodeDraco decodes Draco bytes into a mesh. Errors (INVALID_ARGUMENT, with
 // a message that says which): empty input, bytes that are not Draco ("not a
 // Draco file"), a Draco point cloud ("a point cloud, not a mesh"), a mesh
-// without a position attribute or with one that is not 3-component, a
+// without a position attribute or with one that is not 3-component or not of
+// an integer or floating-point type (Draco's bool type is refused), a
 // truncated/corrupt stream, a bitstream version other than 2.2 (what Draco
 // 1.4 and newer write), a stream that declares more than 50 million faces
 // (checked before decoding: Draco sizes its tables from the declared counts).

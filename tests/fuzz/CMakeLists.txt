@@ -18,19 +18,37 @@ if(BLENDSEG_BUILD_FUZZERS)
   endif()
   set(BLENDSEG_FUZZ_SANITIZERS -fsanitize=address,undefined -fno-sanitize-recover=undefined
       -fno-omit-frame-pointer -g)
+  # segment_request needs only server/convert.cc of the server: a library of
+  # that one file keeps the service, job pool, metrics and prometheus-cpp out
+  # of the fuzz build.
+  add_library(blendseg_fuzz_convert STATIC ${PROJECT_SOURCE_DIR}/server/convert.cc)
+  target_include_directories(blendseg_fuzz_convert PUBLIC ${PROJECT_SOURCE_DIR})
+  target_link_libraries(blendseg_fuzz_convert PUBLIC blendseg_pipeline blendseg_proto gRPC::grpc++
+                        absl::status absl::statusor absl::strings)
   # Sanitizers and coverage feedback on the code under test only: the rest of
   # the pipeline is linked but never run by a fuzz target. The link option
   # travels to every executable that links these libraries.
-  foreach(lib blendseg_common blendseg_mesh blendseg_proto blendseg_server_lib)
+  foreach(lib blendseg_common blendseg_mesh blendseg_proto blendseg_fuzz_convert)
     target_compile_options(${lib} PRIVATE ${BLENDSEG_FUZZ_SANITIZERS} -fsanitize=fuzzer-no-link)
     target_link_options(${lib} INTERFACE -fsanitize=address,undefined)
   endforeach()
-  # Debian's Draco 1.5 decoder stores the stream's "normalized" byte into a
-  # bool unchecked, and GeometryAttribute::ConvertValue (inlined here) loads
-  # it: UBSan's bool check would stop every run on that library bug
-  # (tests/fuzz/found/draco_decode/). Everything else stays checked.
-  set_source_files_properties(${PROJECT_SOURCE_DIR}/lib/mesh/draco_codec.cc
-    DIRECTORY ${PROJECT_SOURCE_DIR}/lib PROPERTIES COMPILE_OPTIONS -fno-sanitize=bool)
+  # The pipeline stages are linked (convert.cc calls ValidateSegmentOptions and
+  # ValidateEditSpec, whose files reference every stage) and, beyond those
+  # checks, never run: -O0 halves their compile time (CGAL's skeletonization
+  # 28 s -> 15 s). They still get ASan, as must every file in this build:
+  # Abseil's hash tables poison their empty slots under ASan, and where the
+  # linker keeps an uninstrumented copy of one of their inline functions, a
+  # slot stays poisoned (a false use-after-poison in fuzz_make_seeds).
+  foreach(lib blendseg_patches blendseg_curvature blendseg_labelling
+          blendseg_superfacets blendseg_superfacet_labelling blendseg_fitting
+          blendseg_refinement blendseg_blend_fitting blendseg_editing blendseg_pipeline)
+    if(TARGET ${lib})
+      target_compile_options(${lib} PRIVATE -O0 -fsanitize=address)
+    endif()
+  endforeach()
+  set(BLENDSEG_FUZZ_CONVERT_LIB blendseg_fuzz_convert)
+else()
+  set(BLENDSEG_FUZZ_CONVERT_LIB blendseg_server_lib)
 endif()
 
 # blendseg_add_fuzz_target(NAME SOURCE src.cc LIBS x y [DEFINITIONS d])
@@ -66,11 +84,15 @@ foreach(format Ply Obj Off Stl)  # blendseg::MeshFormat::k<format>
                            DEFINITIONS BLENDSEG_FUZZ_FORMAT=k${format})
 endforeach()
 blendseg_add_fuzz_target(mesh_repair SOURCE mesh_repair_fuzzer.cc LIBS blendseg_mesh)
-blendseg_add_fuzz_target(segment_request SOURCE segment_request_fuzzer.cc LIBS blendseg_server_lib)
+blendseg_add_fuzz_target(segment_request SOURCE segment_request_fuzzer.cc
+                         LIBS ${BLENDSEG_FUZZ_CONVERT_LIB})
 
 # The seed corpus builder (deploy/fuzz.sh runs it on /work/shared meshes).
 add_executable(fuzz_make_seeds make_seeds.cc)
-target_link_libraries(fuzz_make_seeds PRIVATE blendseg_server_lib)
+target_link_libraries(fuzz_make_seeds PRIVATE ${BLENDSEG_FUZZ_CONVERT_LIB})
+if(BLENDSEG_BUILD_FUZZERS)
+  target_compile_options(fuzz_make_seeds PRIVATE ${BLENDSEG_FUZZ_SANITIZERS})
+endif()
 
 # One target that builds every fuzzer and the seed builder.
 get_property(fuzz_targets GLOBAL PROPERTY BLENDSEG_FUZZ_TARGETS)

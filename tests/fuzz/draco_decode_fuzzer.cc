@@ -3,9 +3,12 @@
 //
 // Invariants: a decoded mesh has only in-range corners (the codec checks
 // them), and a decoded mesh that validates re-encodes losslessly in order and
-// decodes again to the same faces and vertex count.
+// decodes again to the same faces and vertex count, unless a coordinate is
+// beyond float range (a DT_FLOAT64 stream can hold one; EncodeDraco stores
+// float32 and must refuse it with INVALID_ARGUMENT).
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <string_view>
 
@@ -27,6 +30,14 @@ bool CornersInRange(const blendseg::Mesh& mesh) {
   return true;
 }
 
+bool FitsFloat(const blendseg::Mesh& mesh) {
+  constexpr double kFloatMax = std::numeric_limits<float>::max();
+  for (const Eigen::Vector3d& p : mesh.positions) {
+    if (p.cwiseAbs().maxCoeff() > kFloatMax) return false;
+  }
+  return true;
+}
+
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
@@ -42,6 +53,11 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   lossless.position_quantization_bits = 0;
   lossless.preserve_order = true;
   absl::StatusOr<std::string> encoded = blendseg::EncodeDraco(*mesh, lossless);
+  if (!FitsFloat(*mesh)) {
+    BLENDSEG_FUZZ_CHECK(encoded.status().code() == absl::StatusCode::kInvalidArgument,
+                        StatusText("encoding coordinates beyond float range", encoded.status()));
+    return 0;
+  }
   BLENDSEG_FUZZ_CHECK(encoded.ok(), StatusText("re-encoding a decoded mesh", encoded.status()));
   absl::StatusOr<blendseg::Mesh> again = blendseg::DecodeDraco(*encoded);
   BLENDSEG_FUZZ_CHECK(again.ok(), StatusText("decoding a re-encoded mesh", again.status()));

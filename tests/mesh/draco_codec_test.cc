@@ -294,6 +294,32 @@ TEST(DracoCodecTest, TwoComponentPositionsAreInvalidArgument) {
               StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("has 2 components")));
 }
 
+// Draco reads DT_BOOL values through a C++ bool; a fuzz input whose stored
+// bytes were not 0/1 made that undefined behaviour. Boolean positions are
+// refused whatever their bytes.
+TEST(DracoCodecTest, BoolPositionsAreInvalidArgument) {
+  draco::Mesh mesh;
+  mesh.set_num_points(4);
+  draco::GeometryAttribute position;
+  position.Init(draco::GeometryAttribute::POSITION, nullptr, 3, draco::DT_BOOL, false, 3, 0);
+  const int id = mesh.AddAttribute(position, true, 4);
+  const uint8_t corners[4][3] = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+  for (uint32_t i = 0; i < 4; ++i) {
+    mesh.attribute(id)->SetAttributeValue(draco::AttributeValueIndex(i), corners[i]);
+  }
+  mesh.AddFace({draco::PointIndex(0), draco::PointIndex(2), draco::PointIndex(1)});
+  mesh.AddFace({draco::PointIndex(0), draco::PointIndex(1), draco::PointIndex(3)});
+  for (const int method : {draco::MESH_SEQUENTIAL_ENCODING, draco::MESH_EDGEBREAKER_ENCODING}) {
+    SCOPED_TRACE(method);
+    draco::Encoder encoder;
+    encoder.SetEncodingMethod(method);
+    draco::EncoderBuffer buffer;
+    ASSERT_TRUE(encoder.EncodeMeshToBuffer(mesh, &buffer).ok());
+    EXPECT_THAT(DecodeDraco(std::string(buffer.data(), buffer.size())),
+                StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("data type bool")));
+  }
+}
+
 TEST(DracoCodecTest, RawDracoMeshDecodesInOrder) {
   absl::StatusOr<Mesh> decoded = DecodeDraco(EncodeRaw(draco::GeometryAttribute::POSITION, 3));
   ASSERT_THAT(decoded, IsOk());
