@@ -57,7 +57,7 @@ ServerMetrics::ServerMetrics(std::function<ServerLoad()> load)
                          .Register(*registry_)),
       faces_(prometheus::BuildCounter()
                  .Name("blendseg_faces_processed_total")
-                 .Help("Faces of the meshes that Segment calls segmented successfully")
+                 .Help("Faces of the input meshes of Segment and Edit calls that succeeded")
                  .Register(*registry_)
                  .Add({})),
       // Every label value exists from the start, so that rate() sees 0

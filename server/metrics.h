@@ -5,7 +5,8 @@
 //   requests_total{rpc,code}               counter, every blendseg.v1 call
 //   request_duration_seconds{rpc}          histogram, receipt to final status
 //   stage_duration_seconds{stage}          histogram, each pipeline stage run
-//   faces_processed_total                  counter, faces of successful Segments
+//   faces_processed_total                  counter, input faces of successful
+//                                          Segment and Edit calls
 //   rejections_total{reason}               counter, queue_full | too_large | memory
 //   cancellations_total{reason}            counter, cancelled | deadline_exceeded
 //   jobs_queued, jobs_running              gauges, read at scrape time

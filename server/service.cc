@@ -38,12 +38,15 @@ double MsSince(Clock::time_point start) {
   return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
 }
 
-// The stages a Segment job runs, in order (decode on the worker, then
-// blendseg::RunSegmentation's stages).
-constexpr Stage kSegmentStages[] = {
-    Stage::kDecode,   Stage::kRepair,          Stage::kCurvature,
+// Every stage a job reports progress for, in pipeline order: a Segment job
+// runs decode (on the worker) and blendseg::RunSegmentation's stages, decode
+// to blend fitting; an Edit job runs those, then edit, the segmentation
+// stages again on the edited mesh, then encode.
+constexpr Stage kStages[] = {
+    Stage::kDecode,      Stage::kRepair,      Stage::kCurvature,
     Stage::kInitialLabelling, Stage::kSuperfacets, Stage::kSuperfacetLabelling,
-    Stage::kPatches,  Stage::kFitting,         Stage::kBlendFitting,
+    Stage::kPatches,     Stage::kFitting,     Stage::kBlendFitting,
+    Stage::kEdit,        Stage::kEncode,
 };
 
 // A result part travels inside a SegmentResponse: a one-byte field tag and
@@ -646,7 +649,7 @@ grpc::ServerUnaryReactor* BlendSegServiceImpl::GetServerInfo(
   limits->set_workers(static_cast<uint32_t>(pool_->workers()));
   limits->set_max_queue(static_cast<uint32_t>(pool_->max_queue()));
   *response->mutable_default_options() = OptionsToProto(SegmentOptions{});
-  for (Stage stage : kSegmentStages) response->add_stages(StageToProto(stage));
+  for (Stage stage : kStages) response->add_stages(StageToProto(stage));
   RecordFinished(NextRequestId(), "GetServerInfo", context->peer(), absl::OkStatus(), 0,
                  MsSince(start), {});
   reactor->Finish(grpc::Status::OK);

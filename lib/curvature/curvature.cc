@@ -53,6 +53,9 @@ absl::StatusOr<FaceCurvature> ComputeFaceCurvature(const Mesh& mesh, const FaceG
     normal[f] = FaceNormal(mesh, f);
     area[f] = FaceArea(mesh, f);
   }
+  // The serial set-up below takes tens of milliseconds on a large mesh:
+  // check between its loops too, not only in the parallel part.
+  if (absl::Status status = context.Check(Stage::kCurvature); !status.ok()) return status;
   // Each face holds half of the tensor of each of its arcs, so that a ball's
   // tensor is the sum over its faces (see below).
   std::vector<Sym3> face_half_tensor(num_faces, Sym3::Zero());
@@ -63,9 +66,11 @@ absl::StatusOr<FaceCurvature> ComputeFaceCurvature(const Mesh& mesh, const FaceG
     face_half_tensor[arc.f] += half;
     face_half_tensor[arc.g] += half;
   }
+  if (absl::Status status = context.Check(Stage::kCurvature); !status.ok()) return status;
 
   const double radius = options.neighbourhood_radius * ComputeEdgeLengthStats(mesh).median;
   const double radius2 = radius * radius;
+  if (absl::Status status = context.Check(Stage::kCurvature); !status.ok()) return status;
 
   auto EstimateAt = [&](int32_t f, std::vector<int32_t>& stamp, std::vector<int32_t>& ball) {
     ball.clear();

@@ -8,6 +8,7 @@
 #include <optional>
 #include <random>
 #include <string>
+#include <string_view>
 #include <utility>
 
 #include <Eigen/Cholesky>
@@ -16,6 +17,7 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "common/status_macros.h"
 
 namespace blendseg {
 namespace {
@@ -860,6 +862,8 @@ Outcome<M> RobustRefine(const LocalSample& data, typename M::State state, const 
   if (loss != RobustLoss::kTukey) huber_rounds = 0;
   const int rounds = loss == RobustLoss::kLeastSquares ? 1 : std::max(1, max_rounds);
   for (int round = 0; round < rounds; ++round) {
+    // FitModel returns the status; the state so far is discarded.
+    if (options.cancel != nullptr && options.cancel->IsCancelled()) break;
     RobustLoss round_loss = loss;
     double sigma = 0;
     if (loss == RobustLoss::kLeastSquares) {
@@ -914,6 +918,7 @@ Outcome<M> Polish(const Prepared& ps, typename M::State state, const FitOptions&
   std::vector<double> r(n), w, scratch;
   Normal<M> eq;
   for (int round = 0; round < rounds; ++round) {
+    if (options.cancel != nullptr && options.cancel->IsCancelled()) break;  // as RobustRefine
     for (size_t i = 0; i < n; ++i) r[i] = M::Residual(state, data.q[i]);
     const double sigma = RobustSigma(r, &ps.sub_index, &scratch);
     RobustWeights(r, data.w, sigma, options.loss, options, 2 * M::kParams, &w);
@@ -980,7 +985,9 @@ absl::StatusOr<std::pair<Params, Outcome<M>>> FitModel(const Prepared& ps,
       options.loss == RobustLoss::kTukey ? RobustLoss::kHuber : options.loss;
   std::optional<Outcome<M>> best;
   double best_score = std::numeric_limits<double>::infinity();
+  constexpr std::string_view kWhere = "primitive fit";
   for (const typename M::State& candidate : candidates) {
+    BLENDSEG_RETURN_IF_ERROR(CheckCancelled(options.cancel, kWhere));
     if (!M::Valid(candidate, options.max_size_ratio)) continue;
     const Outcome<M> screened =
         RobustRefine<M>(fit_set, candidate, options, screen_loss, 1, 0,
@@ -1002,6 +1009,7 @@ absl::StatusOr<std::pair<Params, Outcome<M>>> FitModel(const Prepared& ps,
     fit.state = main.state;
     fit.converged = main.converged;
   }
+  BLENDSEG_RETURN_IF_ERROR(CheckCancelled(options.cancel, kWhere));
   if (ps.subsampled) {
     // A degenerate result is not worth polishing.
     if (absl::StatusOr<Params> params = finish(fit.state); !params.ok()) return params.status();
@@ -1009,6 +1017,7 @@ absl::StatusOr<std::pair<Params, Outcome<M>>> FitModel(const Prepared& ps,
     fit.iterations += polish.iterations;
     fit.state = polish.state;
     fit.converged = fit.converged && polish.converged;
+    BLENDSEG_RETURN_IF_ERROR(CheckCancelled(options.cancel, kWhere));
   }
   absl::StatusOr<Params> params = finish(fit.state);
   if (!params.ok()) return params.status();

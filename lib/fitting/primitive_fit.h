@@ -65,6 +65,7 @@
 #include <Eigen/Core>
 
 #include "absl/status/statusor.h"
+#include "common/cancel.h"
 #include "patches/patch.h"
 
 namespace blendseg {
@@ -130,6 +131,11 @@ struct FitOptions {
   // Degenerate limits, see the file comment.
   double max_size_ratio = 1e4;
   double min_torus_major_ratio = 1e-3;
+  // Polled between the candidates' screenings and between refinement rounds
+  // (a fit of a large sample can take tens of milliseconds): a fit that
+  // sees it cancelled returns its CANCELLED / DEADLINE_EXCEEDED status.
+  // Null = never cancelled. Not validated; it does not change a fit.
+  const CancelToken* cancel = nullptr;
 };
 // Options out of range (k, c, tolerance <= 0; caps < 1; max_subsample in
 // 1..63; max_size_ratio <= 1; min_torus_major_ratio outside [0, 1)) are

@@ -48,6 +48,9 @@ absl::StatusOr<InitialLabelling> RunInitialLabelling(const Mesh& mesh, const Fac
     problem.unary[3 * f + 1] = 1 - p_blend;
     problem.unary[3 * f + 2] = 1 - p_irregular;
   }
+  // The set-up takes tens of milliseconds on a large mesh before the
+  // solver's first check.
+  if (absl::Status status = context.Check(Stage::kInitialLabelling); !status.ok()) return status;
   problem.edges.reserve(graph.arcs.size());
   problem.edge_weights.reserve(graph.arcs.size());
   // V_ij = 1 for different labels, c_ij for equal ones: Potts weight
@@ -59,6 +62,7 @@ absl::StatusOr<InitialLabelling> RunInitialLabelling(const Mesh& mesh, const Fac
     problem.edge_weights.push_back(options.beta1 * (1.0 - same_label_cost));
     constant_energy += options.beta1 * same_label_cost;
   }
+  if (absl::Status status = context.Check(Stage::kInitialLabelling); !status.ok()) return status;
   context.Report(Stage::kInitialLabelling, 0.1, "solving 3-label MRF");
 
   const CancelToken* cancel = context.cancel;

@@ -128,6 +128,13 @@ absl::StatusOr<PottsSolution> SolvePotts(const PottsProblem& input, int max_roun
         }
       }
       graph.init_vertices();
+      // The max-flow is one call that cannot be interrupted (tens of
+      // milliseconds on 100k nodes): do not start it for a cancelled job.
+      if (cancel != nullptr) {
+        if (absl::Status status = cancel->Check("MRF alpha expansion"); !status.ok()) {
+          return status;
+        }
+      }
       graph.max_flow();
       // Apply the move, then keep it only if the energy went down (the cut
       // value equals the move's energy, but recomputing keeps this exact).

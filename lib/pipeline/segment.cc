@@ -210,6 +210,9 @@ absl::StatusOr<SegmentResult> RunSegmentation(const Mesh& input, const SegmentOp
   result.repairs = repaired.actions;
   result.statistics.working_faces = static_cast<int64_t>(mesh.faces.size());
   const FaceGraph graph = BuildFaceGraph(mesh);
+  // Building the graph sorts every half-edge (tens of milliseconds on a
+  // large mesh) after the repair's last check.
+  BLENDSEG_RETURN_IF_ERROR(context.Check(Stage::kRepair));
   repair_timer.Finish(absl::StrCat(mesh.faces.size(), " faces"));
 
   // Curvature.

@@ -81,6 +81,10 @@ class Refiner {
         area_(num_faces_),
         face_seen_(mesh.faces.size(), -1) {
     cancel_only_.cancel = context.cancel;
+    // A fit of a union of up to kMaxUnionFaces faces is long enough to need
+    // its own checks; a cancelled fit fails, and the caller's next check
+    // returns the status.
+    fit_options_.cancel = context.cancel;
   }
 
   absl::StatusOr<FitRegions> Run(const std::vector<int32_t>& initial) {
@@ -249,7 +253,7 @@ class Refiner {
                                     const std::vector<PrimitiveType>& types) const {
     std::vector<absl::StatusOr<PrimitiveFit>> results(types.size(),
                                                       absl::UnknownError("not fitted"));
-    auto fit_one = [&](size_t i) { results[i] = FitPrimitive(sample, types[i]); };
+    auto fit_one = [&](size_t i) { results[i] = FitPrimitive(sample, types[i], fit_options_); };
     if (types.size() > 1 && sample.points.size() >= kParallelFitPoints) {
       tbb::parallel_for(size_t{0}, types.size(), fit_one);
     } else {
@@ -391,6 +395,9 @@ class Refiner {
     if (static_cast<int32_t>(faces.size()) < kMinFacesToFit) return std::nullopt;
     const FitSample sample = Sample(faces);
     for (int level = min_level; level <= max_level; ++level) {
+      // A cancelled job's fits are discarded; the caller's next check
+      // returns the status.
+      if (Cancelled()) return std::nullopt;
       std::vector<PrimitiveType> types;
       for (PrimitiveType type : kAllTypes) {
         if (Level(type) == level) types.push_back(type);
@@ -499,9 +506,9 @@ class Refiner {
       UnionFind merged_into(static_cast<int32_t>(regions_.size()));
       std::vector<size_t> faces_at_fit(regions_.size(), 0);
       for (size_t r = 0; r < regions_.size(); ++r) faces_at_fit[r] = regions_[r].faces.size();
-      int64_t visited = 0;
       for (const auto& [length, first, second] : Adjacency()) {
-        if (++visited % 256 == 0 && Cancelled()) return;
+        // Every pair: one may fit a union of up to kMaxUnionFaces faces.
+        if (Cancelled()) return;
         const int32_t a = merged_into.Find(first), b = merged_into.Find(second);
         if (a == b) continue;
         Region& ra = regions_[a];
@@ -1114,6 +1121,7 @@ class Refiner {
   const FitRegionOptions& options_;
   const RunContext& context_;
   RunContext cancel_only_;  // for ParallelFor: cancellation, no progress
+  FitOptions fit_options_;  // the defaults, with the job's cancel token
   const int32_t num_faces_;
   std::vector<Vec3> normal_, centroid_;
   std::vector<double> area_;

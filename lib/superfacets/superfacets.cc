@@ -352,7 +352,9 @@ class RegionSampler {
     for (int64_t n = 0; n < max_picks; ++n) {
       const int32_t f = Next();
       if (f < 0 || !Before(KeyOf(f), bound)) return;
-      if (n % 256 == 255 && Cancelled(context)) return;
+      // Every pick: an early pick's Dijkstra covers much of its region, so
+      // 256 of them can take longer than a cancelled job may keep running.
+      if (Cancelled(context)) return;
       picks_.push_back({KeyOf(f), f});
       Grow(f, static_cast<int32_t>(picks_.size()));
     }

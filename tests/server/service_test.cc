@@ -799,7 +799,7 @@ TEST_F(ServiceTest, GetServerInfoReportsVersionLimitsDefaultsAndStages) {
               ElementsAre(v1::STAGE_DECODE, v1::STAGE_REPAIR, v1::STAGE_CURVATURE,
                           v1::STAGE_INITIAL_LABELLING, v1::STAGE_SUPERFACETS,
                           v1::STAGE_SUPERFACET_LABELLING, v1::STAGE_PATCHES, v1::STAGE_FITTING,
-                          v1::STAGE_BLEND_FITTING));
+                          v1::STAGE_BLEND_FITTING, v1::STAGE_EDIT, v1::STAGE_ENCODE));
 }
 
 TEST_F(ServiceTest, HealthIsServingForTheServerAndTheService) {
