@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
+#include <iterator>
 #include <limits>
 #include <queue>
 #include <string>
@@ -776,11 +777,11 @@ class Refiner {
   // discs, so it stays whole.
   void SplitBySeeds(std::vector<int32_t> faces,
                     std::vector<std::pair<std::vector<int32_t>, std::optional<PrimitiveFit>>>* out) {
-    std::vector<std::vector<int32_t>> todo = {std::move(faces)};
+    std::vector<std::vector<int32_t>> pending = {std::move(faces)};
     bool first = true;  // SplitAndFit has fitted the whole piece already
-    for (int taken = 0; !todo.empty();) {
-      std::vector<int32_t> piece = std::move(todo.back());
-      todo.pop_back();
+    for (int taken = 0; !pending.empty();) {
+      std::vector<int32_t> piece = std::move(pending.back());
+      pending.pop_back();
       std::optional<PrimitiveFit> fit;
       if (!first && !Cancelled()) fit = FitAndChoose(piece, 0, 3);
       first = false;
@@ -792,40 +793,16 @@ class Refiner {
       }
       ++taken;
       // The rest of the piece, by connected parts.
-      absl::flat_hash_map<int32_t, int32_t> rest;  // face -> part, -1 until found
-      {
-        std::vector<int32_t> sorted = grown->first;
-        std::sort(sorted.begin(), sorted.end());
-        for (int32_t f : piece) {
-          if (!std::binary_search(sorted.begin(), sorted.end(), f)) rest[f] = -1;
-        }
-      }
-      int32_t parts = 0;
-      std::vector<int32_t> stack;
-      for (int32_t seed : piece) {
-        auto it = rest.find(seed);
-        if (it == rest.end() || it->second >= 0) continue;
-        it->second = parts;
-        stack.push_back(seed);
-        while (!stack.empty()) {
-          const int32_t f = stack.back();
-          stack.pop_back();
-          for (int k = 0; k < 3; ++k) {
-            auto g = rest.find(graph_.Neighbour(f, k));
-            if (g == rest.end() || g->second >= 0) continue;
-            g->second = parts;
-            stack.push_back(g->first);
-          }
-        }
-        ++parts;
-      }
-      std::vector<std::vector<int32_t>> split(parts);
-      for (int32_t f : piece) {
-        auto it = rest.find(f);
-        if (it != rest.end()) split[it->second].push_back(f);
-      }
-      for (std::vector<int32_t>& part : split) todo.push_back(std::move(part));
       std::sort(grown->first.begin(), grown->first.end());
+      std::vector<int32_t> rest;
+      std::set_difference(piece.begin(), piece.end(), grown->first.begin(), grown->first.end(),
+                          std::back_inserter(rest));
+      const std::vector<int32_t> parts = SplitPiece(rest, /*depth=*/2);
+      const int32_t num_parts =
+          parts.empty() ? 0 : *std::max_element(parts.begin(), parts.end()) + 1;
+      std::vector<std::vector<int32_t>> split(num_parts);
+      for (size_t i = 0; i < rest.size(); ++i) split[parts[i]].push_back(rest[i]);
+      for (std::vector<int32_t>& part : split) pending.push_back(std::move(part));
       out->emplace_back(std::move(grown->first), std::move(grown->second));
     }
   }
@@ -923,8 +900,9 @@ class Refiner {
   }
 
   // Connected parts of `faces` (ascending) separated by sharp arcs
-  // (depth 0) or by stage-1 class changes (depth 1). Returns a part index
-  // per face, parts numbered by lowest face.
+  // (depth 0), by stage-1 class changes (depth 1), or by nothing (depth 2:
+  // plain connectivity). Returns a part index per face, parts numbered by
+  // lowest face.
   std::vector<int32_t> SplitPiece(const std::vector<int32_t>& faces, int depth) {
     absl::flat_hash_map<int32_t, int32_t> index;
     for (size_t i = 0; i < faces.size(); ++i) index[faces[i]] = static_cast<int32_t>(i);
@@ -938,8 +916,9 @@ class Refiner {
         auto it = index.find(g);
         if (it == index.end()) continue;
         const bool joined =
-            depth == 0 ? std::abs(SignedDihedralAngle(mesh_, graph_, a)) < options_.sharp_angle
-                       : face_class_[f] == face_class_[g];
+            depth == 0   ? std::abs(SignedDihedralAngle(mesh_, graph_, a)) < options_.sharp_angle
+            : depth == 1 ? face_class_[f] == face_class_[g]
+                         : true;
         if (joined) sets.Union(static_cast<int32_t>(i), it->second);
       }
     }
