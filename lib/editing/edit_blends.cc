@@ -68,10 +68,12 @@ class Editor {
          const RunContext& context)
       : scene_(scene), mesh_(*scene.mesh), spec_(spec), options_(options), context_(context) {}
 
-  // Where a blend ends on a face, the zone's re-triangulation can fold
-  // (the face's border and the new blend end meet in one point that
-  // several triangles reach); such edits are refused rather than returned
-  // broken. The message names the first such blend.
+  // Where a blend ends on a face, the zone's re-triangulation can still
+  // fail its checks: a flat end face is rebuilt from its border
+  // (RebuildPlanarEndFaces), a curved one only follows its moved border,
+  // and either can meet the new blend end badly. Such edits are refused
+  // with UNIMPLEMENTED rather than returned broken. The message names the
+  // first such blend.
   absl::Status EndFaceLimitation(const absl::Status& status) const {
     for (const EditTarget& t : scene_.targets) {
       for (const TrajectoryEnd& end : t.ends) {
