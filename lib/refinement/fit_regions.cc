@@ -48,11 +48,19 @@ constexpr PrimitiveType kCheapTypes[] = {PrimitiveType::kPlane, PrimitiveType::k
                                          PrimitiveType::kCylinder};
 constexpr int kMinFacesToFit = 3;
 // SplitBySeeds: seeds per piece, faces per seed disc, the share of the
-// piece's area a grown region must cover, and regions taken per piece.
+// piece's area a grown region must cover, and regions taken per piece. A
+// region of a curved primitive may be smaller when its normals turn by
+// kSeededMinTurn (and it is kSeededMinDiscs discs large): see
+// LargestSeededRegion.
 constexpr int kSeeds = 24;
 constexpr size_t kSeedDiscFaces = 16;
 constexpr double kSeededMinAreaFraction = 0.2;
-constexpr int kMaxSeededRegions = 8;
+constexpr double kSeededMinTurn = 30.0 * M_PI / 180.0;
+constexpr size_t kSeededMinDiscs = 4;
+constexpr int kMaxSeededRegions = 32;
+// MergeFreeFormMosaics: bits of curved primitives that make a free-form
+// surface.
+constexpr int32_t kMinMosaicBits = 3;
 // Face lists at least this long are tested against a primitive in parallel.
 constexpr size_t kParallelFaces = 2048;
 // Samples of at least this many points are fitted to several types in
@@ -163,6 +171,7 @@ class Refiner {
     BLENDSEG_CHECK_CANCEL();
     MergeCompatibleNeighbours();
     BLENDSEG_CHECK_CANCEL();
+    MergeFreeFormMosaics();
     AbsorbSmallRegions();
     BLENDSEG_CHECK_CANCEL();
     return Finish(round + 1);
@@ -772,9 +781,10 @@ class Refiner {
   // superfacet held the cylinder alone, is one piece with them and fits
   // nothing. Discs around seeds spread over the piece are fitted, each fit
   // grows over the piece's faces it fits, and the largest grown region is
-  // taken when it covers kSeededMinAreaFraction of the piece; the rest is
-  // split again. A variable-radius fillet fits a primitive only on small
-  // discs, so it stays whole.
+  // taken when it covers kSeededMinAreaFraction of the piece or is a
+  // curved surface whose normals turn (TurnsEnough); the rest is split
+  // again. A variable-radius fillet fits a primitive only on small discs, so
+  // it stays whole.
   void SplitBySeeds(std::vector<int32_t> faces,
                     std::vector<std::pair<std::vector<int32_t>, std::optional<PrimitiveFit>>>* out) {
     std::vector<std::vector<int32_t>> pending = {std::move(faces)};
@@ -807,10 +817,85 @@ class Refiner {
     }
   }
 
+  // Whether a grown region of a curved primitive is a whole surface, not a
+  // bit of a free-form one: normals that turn by kSeededMinTurn across it. A
+  // primitive fitted to a bit of a free-form surface stays within the
+  // tolerance only where the surface's normal barely turns (the bits of a
+  // wavy annulus turned by 3-6 degrees); a fillet turns by its arc, 90
+  // degrees on a box. Area shares cannot tell them apart on a network of
+  // fillets and corners: each fillet of a box's is under a tenth of it.
+  bool TurnsEnough(const std::vector<int32_t>& region, const PrimitiveFit& fit) const {
+    if (fit.type == PrimitiveType::kPlane || region.size() < kSeededMinDiscs * kSeedDiscFaces) {
+      return false;
+    }
+    return NormalTurn(region) >= kSeededMinTurn;
+  }
+
+  // The angle the face normals of `faces` span: twice the largest angle of
+  // a normal from their area-weighted mean (pi for normals all round).
+  double NormalTurn(const std::vector<int32_t>& faces) const {
+    Vec3 mean = Vec3::Zero();
+    for (int32_t f : faces) mean += area_[f] * normal_[f];
+    if (!(mean.norm() > 0)) return M_PI;
+    mean.normalize();
+    double min_cosine = 1;
+    for (int32_t f : faces) min_cosine = std::min(min_cosine, mean.dot(normal_[f]));
+    return 2 * std::acos(std::clamp(min_cosine, -1.0, 1.0));
+  }
+
+  // A free-form surface (a wavy annulus, a styled face) is covered, on a
+  // fine mesh, by many small bits that each fit a curved primitive within
+  // the tolerance and merge with none of their neighbours. Such a bit's
+  // normals barely turn (under kSeededMinTurn; the bits of a wavy annulus
+  // turned 3-8 degrees, while every curved surface of the ground-truth parts
+  // turns by more) and its neighbours are bits like it. Clusters of at
+  // least kMinMosaicBits of them, joined without sharp edges, become one
+  // free-form region, with the unfitted regions they meet smoothly.
+  void MergeFreeFormMosaics() {
+    const int32_t n = static_cast<int32_t>(regions_.size());
+    std::vector<uint8_t> bit(n, 0), unfitted(n, 0);
+    for (int32_t r = 0; r < n; ++r) {
+      if (!regions_[r].alive) continue;
+      const std::vector<int32_t>& faces = FacesOf(r);
+      if (faces.empty()) continue;
+      if (!regions_[r].fit) {
+        unfitted[r] = 1;
+      } else if (regions_[r].fit->type != PrimitiveType::kPlane &&
+                 NormalTurn(faces) < kSeededMinTurn) {
+        bit[r] = 1;
+      }
+    }
+    UnionFind clusters(n);
+    for (const auto& [length, a, b] : Adjacency()) {
+      if ((bit[a] || bit[b]) && (bit[a] || unfitted[a]) && (bit[b] || unfitted[b]) &&
+          SmoothJoin(a, b)) {
+        clusters.Union(a, b);
+      }
+    }
+    std::vector<int32_t> bits(n, 0), largest(n, -1);
+    for (int32_t r = 0; r < n; ++r) {
+      if (!bit[r] && !unfitted[r]) continue;
+      const int32_t root = clusters.Find(r);
+      bits[root] += bit[r];
+      if (largest[root] < 0 || FacesOf(r).size() > FacesOf(largest[root]).size()) {
+        largest[root] = r;
+      }
+    }
+    for (int32_t r = 0; r < n; ++r) {
+      if (!bit[r] && !unfitted[r]) continue;
+      const int32_t root = clusters.Find(r);
+      if (bits[root] < kMinMosaicBits) continue;
+      const int32_t into = largest[root];
+      regions_[into].fit.reset();
+      if (r != into) Absorb(into, r);
+    }
+  }
+
   // The largest region of `piece` (ascending) that one primitive, fitted on
   // a disc of kSeedDiscFaces faces around one of kSeeds seeds (farthest
   // points), fits when grown from the disc; none when it covers less than
-  // kSeededMinAreaFraction of the piece's area.
+  // kSeededMinAreaFraction of the piece's area and is not a curved surface
+  // that TurnsEnough.
   std::optional<std::pair<std::vector<int32_t>, PrimitiveFit>> LargestSeededRegion(
       const std::vector<int32_t>& piece) const {
     if (piece.size() < 2 * kSeedDiscFaces) return std::nullopt;
@@ -834,7 +919,8 @@ class Refiner {
       }
     }
     std::optional<std::pair<std::vector<int32_t>, PrimitiveFit>> best;
-    double best_area = kSeededMinAreaFraction * piece_area;
+    const double min_area = kSeededMinAreaFraction * piece_area;
+    double best_area = 0;
     std::vector<int32_t> visited(piece.size(), -1);  // seed that reached face i
     for (int seed = 0; seed < kSeeds && !Cancelled(); ++seed) {
       for (size_t i = 0; i < piece.size(); ++i) {
@@ -891,7 +977,9 @@ class Refiner {
         if (!better) break;
         current = *better;
       }
-      if (area > best_area && region.size() < piece.size()) {
+      if (region.size() >= piece.size()) continue;
+      const bool large = area > min_area;
+      if (area > best_area && (large || TurnsEnough(region, current))) {
         best_area = area;
         best.emplace(std::move(region), current);
       }

@@ -1,9 +1,16 @@
-// Tests of the fit-driven refinement on a surface of revolution whose
-// pieces meet tangentially and share one stage-1 class: a boss's cylinder,
-// the convex fillet on its top edge and the top face. No sharp edge and no
-// class change separates them, so only fitting can; started from one region
-// (a superfacet that straddles all three), the refinement must find the
-// three primitives with their exact faces.
+// Tests of the fit-driven refinement where curvature and sharp edges cannot
+// tell the surfaces apart and only fitting can:
+// - a surface of revolution whose pieces meet tangentially and share one
+//   stage-1 class: a boss's cylinder, the convex fillet on its top edge and
+//   the top face; started from one region (a superfacet that straddles all
+//   three), the refinement must find the three primitives with their exact
+//   faces;
+// - the fillets and corners of a rounded box, one region to start with (a
+//   coarse mesh's few superfacets straddle them): each is a small share of
+//   the whole, and each must still be found;
+// - a wavy free-form surface started from small blocks, each of which fits
+//   some curved primitive within the tolerance: it must come out as one
+//   free-form region, not a mosaic of primitives.
 #include "refinement/fit_regions.h"
 
 #include <cmath>
@@ -13,6 +20,7 @@
 #include <gtest/gtest.h>
 
 #include "mesh/face_graph.h"
+#include "shapes/shapes.h"
 
 namespace blendseg {
 namespace {
@@ -94,6 +102,96 @@ TEST(RefineRegionsByFitting, SplitsSmoothPiecesOfOneClassByFitting) {
   const auto& cylinder =
       std::get<CylinderParams>(refined->regions[refined->face_region[0]].fit->params);
   EXPECT_NEAR(cylinder.radius, 15, 1e-6);
+}
+
+// The fillets (cylinders) and corners (sphere octants) of a rounded box meet
+// tangentially, with one stage-1 class: one region to start with, as a
+// coarse mesh's superfacets leave them. The longest fillet is under a tenth
+// of that region, so a split that only takes regions covering a large share
+// of it leaves the network free-form.
+TEST(RefineRegionsByFitting, FindsEachFilletAndCornerOfANetwork) {
+  RoundedBoxSpec spec;
+  spec.size = Eigen::Vector3d(40, 30, 20);
+  spec.radius = 3;
+  spec.edge_length = 1;
+  const LabelledMesh box = MakeRoundedBox(spec);
+  const FaceGraph graph = BuildFaceGraph(box.mesh);
+  const size_t num_faces = box.mesh.faces.size();
+  std::vector<int32_t> initial(num_faces);
+  std::vector<InitialClass> classes(num_faces);
+  for (size_t f = 0; f < num_faces; ++f) {
+    const bool plane = box.face_patch[f] < 6;
+    initial[f] = plane ? box.face_patch[f] : 6;  // the planes, then one region for the rest
+    classes[f] = plane ? InitialClass::kQuadric : InitialClass::kBlend;
+  }
+  absl::StatusOr<FitRegions> refined =
+      RefineRegionsByFitting(box.mesh, graph, initial, classes, FitRegionOptions{}, {});
+  ASSERT_TRUE(refined.ok()) << refined.status();
+
+  for (int32_t patch = 6; patch < 26; ++patch) {
+    std::map<int32_t, int> regions;  // region -> faces of this patch
+    int patch_faces = 0;
+    for (size_t f = 0; f < num_faces; ++f) {
+      if (box.face_patch[f] != patch) continue;
+      ++patch_faces;
+      regions[refined->face_region[f]]++;
+    }
+    auto largest = std::max_element(regions.begin(), regions.end(),
+                                     [](const auto& a, const auto& b) { return a.second < b.second; });
+    const FittedRegion& region = refined->regions[largest->first];
+    ASSERT_TRUE(region.fit.has_value()) << "patch " << patch << " stayed free-form";
+    EXPECT_EQ(region.fit->type, patch < 18 ? PrimitiveType::kCylinder : PrimitiveType::kSphere)
+        << "patch " << patch;
+    EXPECT_GE(largest->second, 0.9 * patch_faces) << "patch " << patch;
+    if (patch < 18) {
+      EXPECT_NEAR(std::get<CylinderParams>(region.fit->params).radius, 3, 1e-3) << "patch " << patch;
+    }
+  }
+}
+
+// A height field z = a sin(x / w) sin(y / w): smooth, curved everywhere, no
+// primitive. Started from blocks of 4 x 4 grid cells (32 faces, a fine mesh's
+// superfacets), each block fits some curved primitive within the tolerance,
+// and no two blocks fit one. The result must be one free-form region over
+// (nearly) the whole surface.
+TEST(RefineRegionsByFitting, KeepsAWavySurfaceOneFreeFormRegion) {
+  constexpr int kCells = 64;
+  constexpr double kStep = 0.25, kAmplitude = 1.0, kWavelength = 4.0;
+  constexpr int kBlock = 4;
+  Mesh mesh;
+  for (int j = 0; j <= kCells; ++j) {
+    for (int i = 0; i <= kCells; ++i) {
+      const double x = i * kStep, y = j * kStep;
+      mesh.positions.push_back(
+          {x, y, kAmplitude * std::sin(x / kWavelength) * std::sin(y / kWavelength)});
+    }
+  }
+  std::vector<int32_t> initial;
+  for (int j = 0; j < kCells; ++j) {
+    for (int i = 0; i < kCells; ++i) {
+      const int32_t a = j * (kCells + 1) + i, b = a + 1, c = a + kCells + 1, d = c + 1;
+      mesh.faces.push_back({a, b, d});
+      mesh.faces.push_back({a, d, c});
+      const int32_t block = (j / kBlock) * (kCells / kBlock) + i / kBlock;
+      initial.push_back(block);
+      initial.push_back(block);
+    }
+  }
+  const FaceGraph graph = BuildFaceGraph(mesh);
+  const std::vector<InitialClass> classes(mesh.faces.size(), InitialClass::kBlend);
+  absl::StatusOr<FitRegions> refined =
+      RefineRegionsByFitting(mesh, graph, initial, classes, FitRegionOptions{}, {});
+  ASSERT_TRUE(refined.ok()) << refined.status();
+
+  std::map<int32_t, int> faces_of;
+  for (int32_t r : refined->face_region) faces_of[r]++;
+  auto largest = std::max_element(faces_of.begin(), faces_of.end(),
+                                   [](const auto& a, const auto& b) { return a.second < b.second; });
+  EXPECT_FALSE(refined->regions[largest->first].fit.has_value())
+      << "the largest region fits a primitive";
+  EXPECT_GE(largest->second, 0.95 * mesh.faces.size())
+      << refined->regions.size() << " regions; the largest has " << largest->second << " of "
+      << mesh.faces.size() << " faces";
 }
 
 }  // namespace
