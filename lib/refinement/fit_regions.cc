@@ -828,18 +828,24 @@ class Refiner {
     if (fit.type == PrimitiveType::kPlane || region.size() < kSeededMinDiscs * kSeedDiscFaces) {
       return false;
     }
-    return NormalTurn(region) >= kSeededMinTurn;
+    return NormalTurn(region, fit) >= kSeededMinTurn;
   }
 
-  // The angle the face normals of `faces` span: twice the largest angle of
-  // a normal from their area-weighted mean (pi for normals all round).
-  double NormalTurn(const std::vector<int32_t>& faces) const {
+  // The angle the primitive's normals span over `faces`: twice the largest
+  // angle of the surface normal at a face centroid from their area-weighted
+  // mean (pi for normals all round). The primitive's normals, not the
+  // faces': on a noisy mesh the faces' scatter by tens of degrees.
+  double NormalTurn(const std::vector<int32_t>& faces, const PrimitiveFit& fit) const {
+    std::vector<Vec3> normals(faces.size());
     Vec3 mean = Vec3::Zero();
-    for (int32_t f : faces) mean += area_[f] * normal_[f];
+    for (size_t i = 0; i < faces.size(); ++i) {
+      normals[i] = PrimitiveNormal(fit, centroid_[faces[i]]);
+      mean += area_[faces[i]] * normals[i];
+    }
     if (!(mean.norm() > 0)) return M_PI;
     mean.normalize();
     double min_cosine = 1;
-    for (int32_t f : faces) min_cosine = std::min(min_cosine, mean.dot(normal_[f]));
+    for (const Vec3& n : normals) min_cosine = std::min(min_cosine, mean.dot(n));
     return 2 * std::acos(std::clamp(min_cosine, -1.0, 1.0));
   }
 
@@ -861,7 +867,7 @@ class Refiner {
       if (!regions_[r].fit) {
         unfitted[r] = 1;
       } else if (regions_[r].fit->type != PrimitiveType::kPlane &&
-                 NormalTurn(faces) < kSeededMinTurn) {
+                 NormalTurn(faces, *regions_[r].fit) < kSeededMinTurn) {
         bit[r] = 1;
       }
     }
