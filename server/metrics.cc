@@ -1,6 +1,16 @@
 #include "server/metrics.h"
 
+#include <netdb.h>
+#include <sys/socket.h>
+#include <sys/time.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <condition_variable>
 #include <exception>
+#include <mutex>
+#include <system_error>
+#include <thread>
 #include <utility>
 
 #include <prometheus/exposer.h>
@@ -30,6 +40,52 @@ prometheus::MetricFamily Gauge(std::string name, std::string help, double value)
   return family;
 }
 
+// AddressInfo owns a getaddrinfo() result.
+struct AddressInfo {
+  addrinfo* list = nullptr;
+  ~AddressInfo() {
+    if (list != nullptr) freeaddrinfo(list);
+  }
+};
+
+// WakeHost is a numeric address to connect to the listener on: a wildcard
+// bind's loopback, otherwise `host` resolved (now, not at shutdown) as
+// civetweb does, IPv6 when bracketed, IPv4 otherwise. Empty if it does not
+// resolve.
+std::string WakeHost(std::string host, int port) {
+  const bool ipv6 = host.size() >= 2 && host.front() == '[' && host.back() == ']';
+  if (ipv6) host = host.substr(1, host.size() - 2);
+  if (host == "0.0.0.0") return "127.0.0.1";
+  if (host == "::") return "::1";
+  addrinfo hints{};
+  hints.ai_family = ipv6 ? AF_INET6 : AF_INET;
+  hints.ai_socktype = SOCK_STREAM;
+  hints.ai_flags = AI_NUMERICSERV;
+  AddressInfo found;
+  if (getaddrinfo(host.c_str(), std::to_string(port).c_str(), &hints, &found.list) != 0 ||
+      found.list == nullptr) {
+    return {};
+  }
+  char numeric[NI_MAXHOST];
+  if (getnameinfo(found.list->ai_addr, found.list->ai_addrlen, numeric, sizeof(numeric), nullptr,
+                  0, NI_NUMERICHOST) != 0) {
+    return {};
+  }
+  return numeric;
+}
+
+// Knock connects to `address` and closes the connection at once; failures
+// (the listener already closed) are of no interest.
+void Knock(const addrinfo& address) {
+  const int fd = ::socket(address.ai_family, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  if (fd < 0) return;
+  timeval timeout{};
+  timeout.tv_usec = 100'000;  // bounds connect() too, on Linux
+  ::setsockopt(fd, SOL_SOCKET, SO_SNDTIMEO, &timeout, sizeof(timeout));
+  (void)::connect(fd, address.ai_addr, address.ai_addrlen);
+  ::close(fd);
+}
+
 }  // namespace
 
 ServerMetrics::ServerMetrics(std::function<ServerLoad()> load)
@@ -49,7 +105,7 @@ ServerMetrics::ServerMetrics(std::function<ServerLoad()> load)
                          .Register(*registry_)),
       rejections_(prometheus::BuildCounter()
                       .Name("blendseg_rejections_total")
-                      .Help("Segment calls refused before their pipeline ran, by reason")
+                      .Help("Segment and Edit calls refused before their job ran, by reason")
                       .Register(*registry_)),
       cancellations_(prometheus::BuildCounter()
                          .Name("blendseg_cancellations_total")
@@ -100,9 +156,9 @@ void ServerMetrics::RecordRejection(Rejection reason) {
 std::vector<prometheus::MetricFamily> ServerMetrics::Collect() const {
   std::vector<prometheus::MetricFamily> families = registry_->Collect();
   const ServerLoad load = load_ ? load_() : ServerLoad{};
-  families.push_back(Gauge("blendseg_jobs_queued", "Segment jobs waiting for a worker",
+  families.push_back(Gauge("blendseg_jobs_queued", "Segment and Edit jobs waiting for a worker",
                            static_cast<double>(load.jobs_queued)));
-  families.push_back(Gauge("blendseg_jobs_running", "Segment jobs running on a worker",
+  families.push_back(Gauge("blendseg_jobs_running", "Segment and Edit jobs running on a worker",
                            static_cast<double>(load.jobs_running)));
   families.push_back(Gauge("blendseg_memory_reserved_bytes",
                            "Estimated peak memory of the queued and running jobs",
@@ -137,12 +193,54 @@ absl::StatusOr<std::unique_ptr<MetricsEndpoint>> MetricsEndpoint::Start(
     return absl::UnavailableError(absl::StrCat("cannot serve metrics on ", listen));
   }
   exposer->RegisterCollectable(collectable);
-  return std::unique_ptr<MetricsEndpoint>(new MetricsEndpoint(std::move(exposer), ports.front()));
+  std::string wake_host = WakeHost(listen.substr(0, colon), ports.front());
+  return std::unique_ptr<MetricsEndpoint>(
+      new MetricsEndpoint(std::move(exposer), ports.front(), std::move(wake_host)));
 }
 
-MetricsEndpoint::MetricsEndpoint(std::unique_ptr<prometheus::Exposer> exposer, int port)
-    : exposer_(std::move(exposer)), port_(port) {}
+MetricsEndpoint::MetricsEndpoint(std::unique_ptr<prometheus::Exposer> exposer, int port,
+                                 std::string wake_host)
+    : exposer_(std::move(exposer)), port_(port), wake_host_(std::move(wake_host)) {}
 
-MetricsEndpoint::~MetricsEndpoint() = default;
+MetricsEndpoint::~MetricsEndpoint() {
+  // civetweb's listener thread looks at its stop flag only between polls of
+  // the listening socket, which time out every 2 s (SOCKET_TIMEOUT_QUANTUM,
+  // compiled into libcivetweb, no option): left alone, ~Exposer (mg_stop:
+  // set the flag, join the threads) takes up to 2 s. A connection ends the
+  // poll at once. The flag is set inside ~Exposer, so that runs on a helper
+  // thread while this one connects every few milliseconds until it returns;
+  // connections that come before the flag are served as empty requests.
+  addrinfo hints{};
+  hints.ai_socktype = SOCK_STREAM;
+  hints.ai_flags = AI_NUMERICHOST | AI_NUMERICSERV;
+  AddressInfo wake;
+  if (wake_host_.empty() || getaddrinfo(wake_host_.c_str(), std::to_string(port_).c_str(),
+                                        &hints, &wake.list) != 0) {
+    return;  // ~Exposer, the slow way
+  }
+  std::mutex mu;
+  std::condition_variable cv;
+  bool stopped = false;
+  std::thread stopper;
+  try {
+    stopper = std::thread([&] {
+      exposer_.reset();
+      std::lock_guard<std::mutex> lock(mu);
+      stopped = true;
+      cv.notify_all();
+    });
+  } catch (const std::system_error&) {
+    return;  // no thread to spare: ~Exposer, the slow way
+  }
+  constexpr auto kKnockInterval = std::chrono::milliseconds(5);
+  std::unique_lock<std::mutex> lock(mu);
+  while (!cv.wait_for(lock, kKnockInterval, [&] { return stopped; })) {
+    lock.unlock();
+    Knock(*wake.list);
+    lock.lock();
+  }
+  lock.unlock();
+  stopper.join();
+}
 
 }  // namespace blendseg::server

@@ -7,9 +7,11 @@
 //   stage_duration_seconds{stage}          histogram, each pipeline stage run
 //   faces_processed_total                  counter, input faces of successful
 //                                          Segment and Edit calls
-//   rejections_total{reason}               counter, queue_full | too_large | memory
+//   rejections_total{reason}               counter, Segment and Edit calls refused:
+//                                          queue_full | too_large | memory
 //   cancellations_total{reason}            counter, cancelled | deadline_exceeded
-//   jobs_queued, jobs_running              gauges, read at scrape time
+//   jobs_queued, jobs_running              gauges, Segment and Edit jobs, read at
+//                                          scrape time
 //   memory_reserved_bytes, memory_budget_bytes   gauges (budget 0 = guard off)
 #ifndef BLENDSEG_SERVER_METRICS_H_
 #define BLENDSEG_SERVER_METRICS_H_
@@ -38,7 +40,7 @@ class Exposer;
 
 namespace blendseg::server {
 
-// Why a Segment call was refused before its pipeline ran.
+// Why a Segment or Edit call was refused before its job ran.
 enum class Rejection {
   kQueueFull,  // every worker busy and the queue full
   kTooLarge,   // more faces than --max-faces
@@ -99,15 +101,21 @@ class MetricsEndpoint {
   // INVALID_ARGUMENT for a malformed address, UNAVAILABLE if it cannot bind.
   static absl::StatusOr<std::unique_ptr<MetricsEndpoint>> Start(
       const std::string& listen, const std::shared_ptr<prometheus::Collectable>& collectable);
+  // Stops serving and closes the port: within milliseconds, unless a scrape
+  // is in progress.
   ~MetricsEndpoint();
 
   // The port actually bound.
   int port() const { return port_; }
 
  private:
-  MetricsEndpoint(std::unique_ptr<prometheus::Exposer> exposer, int port);
+  MetricsEndpoint(std::unique_ptr<prometheus::Exposer> exposer, int port, std::string wake_host);
   std::unique_ptr<prometheus::Exposer> exposer_;
   int port_;
+  // A numeric address of the listening socket (loopback for a wildcard
+  // bind) that the destructor connects to; empty if the host did not
+  // resolve.
+  std::string wake_host_;
 };
 
 }  // namespace blendseg::server

@@ -9,6 +9,7 @@
 #include <memory>
 #include <mutex>
 #include <new>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -48,6 +49,20 @@ constexpr Stage kStages[] = {
     Stage::kPatches,     Stage::kFitting,     Stage::kBlendFitting,
     Stage::kEdit,        Stage::kEncode,
 };
+
+// gRPC cancels a call whose deadline passed (OnCancel) just as it cancels
+// one the client gave up on, and the client's deadline usually passes first:
+// the client sends the time left (grpc-timeout), which gRPC's C core rounds
+// up to three significant figures of milliseconds (exact below 1 s, then
+// 10 ms steps to 10 s, 100 ms steps to 100 s, ...: timeout_encoding.cc), and
+// the server counts it from when the request arrived. ClientDeadlineLead is
+// how long before the server's copy of the deadline the client's can pass:
+// one rounding step, under 1% of `timeout`, and a slack for the request's
+// transit and gRPC's millisecond clocks.
+Clock::duration ClientDeadlineLead(Clock::duration timeout) {
+  constexpr auto kSlack = std::chrono::milliseconds(10);
+  return std::max<Clock::duration>(std::chrono::milliseconds(1), timeout / 100) + kSlack;
+}
 
 // A result part travels inside a SegmentResponse: a one-byte field tag and
 // a length varint of at most 5 bytes, which count against
@@ -113,7 +128,14 @@ struct StreamCall {
   // client, cancelled the job: the call then ends UNAVAILABLE, which clients
   // retry elsewhere, instead of CANCELLED.
   std::atomic<bool> cancelled_by_server{false};
+  // The server's copy of the call's deadline, and the earliest the client's
+  // own can pass (ClientDeadlineLead before it): a cancellation gRPC reports
+  // from then on is the deadline's.
   Clock::time_point deadline = Clock::time_point::max();
+  Clock::time_point client_deadline_from = Clock::time_point::max();
+  // When gRPC reported the call cancelled (OnCancel), under `mu`; the job
+  // may notice much later.
+  std::optional<Clock::time_point> cancelled_at;
   // The job's share of the memory budget, from before it is queued until
   // Complete(); only the thread that owns the job touches it.
   MemoryGuard::Reservation memory;
@@ -147,7 +169,7 @@ class StreamReactor final : public grpc::ServerWriteReactor<Response> {
                 const char* rpc, const v1::Mesh* mesh, const Prepare& prepare);
 
   void OnWriteDone(bool ok) override;
-  void OnCancel() override { call_->cancel.Cancel(); }
+  void OnCancel() override;
   void OnDone() override;
 
   // Post queues `response` for writing (replacing a waiting progress event of
@@ -158,6 +180,10 @@ class StreamReactor final : public grpc::ServerWriteReactor<Response> {
   // Complete records the job's final status and finishes the call once the
   // queue is drained.
   static void Complete(const std::shared_ptr<Call>& call, absl::Status status);
+  // CancelledByDeadline tells whether the call's cancellation came from its
+  // deadline: whether gRPC reported it (without a report: now) once the
+  // client's deadline may have passed.
+  static bool CancelledByDeadline(Call& call);
   // FinishLocked marks the call finishing and returns the status to Finish
   // with; the caller calls Finish outside the mutex.
   static grpc::Status FinishLocked(Call& call);
@@ -181,7 +207,9 @@ StreamReactor<Response>::StreamReactor(BlendSegServiceImpl* service,
     const auto remaining = deadline - std::chrono::system_clock::now();
     // Deadlines beyond a year are as good as none (and would overflow).
     if (remaining < std::chrono::hours(24 * 365)) {
-      call_->deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(remaining);
+      const auto timeout = std::chrono::duration_cast<Clock::duration>(remaining);
+      call_->deadline = Clock::now() + timeout;
+      call_->client_deadline_from = call_->deadline - ClientDeadlineLead(timeout);
       call_->cancel.SetDeadline(call_->deadline);
     }
   }
@@ -243,7 +271,7 @@ StreamReactor<Response>::StreamReactor(BlendSegServiceImpl* service,
       Complete(call, std::move(result));
     };
     job.drop = [call](const absl::Status& why) {
-      if (why.code() == absl::StatusCode::kCancelled && Clock::now() >= call->deadline) {
+      if (why.code() == absl::StatusCode::kCancelled && CancelledByDeadline(*call)) {
         Complete(call, absl::DeadlineExceededError(
                            "deadline exceeded while the job waited for a worker"));
       } else {
@@ -305,13 +333,8 @@ template <typename Response>
 void StreamReactor<Response>::Complete(const std::shared_ptr<Call>& call, absl::Status status) {
   // The job has ended, however it ended: its memory is free for others.
   call->memory.Release();
-  // gRPC cancels a call whose deadline passed (OnCancel) as it cancels one
-  // the client gave up; the log and the metrics should tell them apart. The
-  // slack covers the microseconds between gRPC's deadline and our
-  // steady-clock copy of it.
-  constexpr auto kDeadlineSlack = std::chrono::milliseconds(5);
-  if (status.code() == absl::StatusCode::kCancelled &&
-      Clock::now() + kDeadlineSlack >= call->deadline) {
+  // The log and the metrics tell a deadline from a client that gave up.
+  if (status.code() == absl::StatusCode::kCancelled && CancelledByDeadline(*call)) {
     status =
         absl::DeadlineExceededError(absl::StrCat("deadline exceeded (", status.message(), ")"));
   }
@@ -329,6 +352,21 @@ void StreamReactor<Response>::Complete(const std::shared_ptr<Call>& call, absl::
     }
   }
   if (reactor != nullptr) reactor->Finish(grpc_status);
+}
+
+template <typename Response>
+bool StreamReactor<Response>::CancelledByDeadline(Call& call) {
+  std::lock_guard<std::mutex> lock(call.mu);
+  return call.cancelled_at.value_or(Clock::now()) >= call.client_deadline_from;
+}
+
+template <typename Response>
+void StreamReactor<Response>::OnCancel() {
+  {
+    std::lock_guard<std::mutex> lock(call_->mu);
+    call_->cancelled_at = Clock::now();
+  }
+  call_->cancel.Cancel();
 }
 
 template <typename Response>

@@ -71,12 +71,20 @@ blendseg_add_test(edit_service_test
 # Loopback, the real pipeline: a client that cancels, or whose deadline
 # passes, in every stage of a Segment and an Edit job; the worker must be free
 # within 100 ms. One ctest test for the whole binary (blendseg_add_test would
-# make one process per case): the cases of a suite share one server (one with
-# a metrics endpoint takes ~2 s to stop) and one warm-up job per RPC that
-# measures when each stage starts and how long it runs. ~35 s on 2 cores.
+# make one process per case): the cases of a suite share one server and one
+# warm-up job per RPC that measures when each stage starts and how long it
+# runs. ~35 s on 2 cores.
 add_executable(stage_cancel_test stage_cancel_test.cc)
 target_include_directories(stage_cancel_test PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_link_libraries(stage_cancel_test PRIVATE
   blendseg_server_lib blendseg_client_core blendseg_shapes GTest::gmock_main)
 add_test(NAME stage_cancel_test COMMAND stage_cancel_test)
 set_tests_properties(stage_cancel_test PROPERTIES LABELS "server;integration" TIMEOUT 300)
+
+# Loopback: calls whose client deadline (over a second: gRPC rounds the
+# timeout it sends up) passes while their job runs or waits are recorded
+# DEADLINE_EXCEEDED; a cancel shortly before the deadline stays CANCELLED.
+blendseg_add_test(deadline_test
+  SOURCES deadline_test.cc
+  LIBS blendseg_server_lib blendseg_client_core
+  LABELS server integration)

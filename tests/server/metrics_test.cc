@@ -223,6 +223,67 @@ TEST_F(MetricsTest, CancellationsAndDeadlinesAreCountedByReason) {
   holding_.Release();
 }
 
+// HelpOf maps every family of a scrape to its HELP text.
+std::map<std::string, std::string> HelpOf(const std::string& text) {
+  std::map<std::string, std::string> help;
+  std::istringstream lines(text);
+  std::string line;
+  const std::string prefix = "# HELP ";
+  while (std::getline(lines, line)) {
+    if (line.rfind(prefix, 0) != 0) continue;
+    const size_t space = line.find(' ', prefix.size());
+    if (space == std::string::npos) continue;
+    help[line.substr(prefix.size(), space - prefix.size())] = line.substr(space + 1);
+  }
+  return help;
+}
+
+TEST_F(MetricsTest, EditJobsCountInTheGaugesAndRejectionsAndTheHelpSaysSo) {
+  ASSERT_NO_FATAL_FAILURE(Start(MetricsConfig(), holding_.runner()));
+  v1::EditRequest request;
+  *request.mutable_mesh() = ToRawMesh(MakeSubdividedCube(3));
+  request.mutable_scale_radius()->set_scale(1.2);
+  // One Edit job holds the only worker, a second waits in the queue of one.
+  grpc::ClientContext running_context;
+  running_context.set_deadline(std::chrono::system_clock::now() + kWaitLimit);
+  std::future<absl::StatusOr<client::EditReply>> running = std::async(
+      std::launch::async, [&] { return client_->EditWithContext(&running_context, request); });
+  ASSERT_TRUE(holding_.WaitFirstStarted());
+  EXPECT_EQ(Sample("blendseg_jobs_running"), 1);
+  grpc::ClientContext queued_context;
+  queued_context.set_deadline(std::chrono::system_clock::now() + kWaitLimit);
+  std::future<absl::StatusOr<client::EditReply>> queued = std::async(
+      std::launch::async, [&] { return client_->EditWithContext(&queued_context, request); });
+  ASSERT_TRUE(PollUntil([this] { return Sample("blendseg_jobs_queued") == 1; }));
+
+  EXPECT_THAT(client_->Edit(request),
+              StatusIs(absl::StatusCode::kResourceExhausted, HasSubstr("queue full")));
+  absl::StatusOr<HttpResponse> scrape = HttpGet(server_->metrics_port(), "/metrics");
+  ASSERT_THAT(scrape, IsOk());
+  const std::map<std::string, double> samples = ParseSamples(scrape->body);
+  EXPECT_EQ(samples.at("blendseg_jobs_running"), 1);
+  EXPECT_EQ(samples.at("blendseg_jobs_queued"), 1);
+  EXPECT_EQ(samples.at("blendseg_rejections_total{reason=\"queue_full\"}"), 1);
+  EXPECT_EQ(samples.at("blendseg_requests_total{code=\"RESOURCE_EXHAUSTED\",rpc=\"Edit\"}"), 1);
+  // What these families count is both RPCs' jobs, and their HELP says so.
+  const std::map<std::string, std::string> help = HelpOf(scrape->body);
+  for (const char* family :
+       {"blendseg_jobs_queued", "blendseg_jobs_running", "blendseg_rejections_total"}) {
+    ASSERT_EQ(help.count(family), 1u) << family;
+    EXPECT_THAT(help.at(family), HasSubstr("Segment and Edit")) << family;
+  }
+
+  running_context.TryCancel();
+  queued_context.TryCancel();
+  ASSERT_EQ(running.wait_for(kWaitLimit), std::future_status::ready);
+  ASSERT_EQ(queued.wait_for(kWaitLimit), std::future_status::ready);
+  EXPECT_THAT(running.get(), StatusIs(absl::StatusCode::kCancelled, _));
+  EXPECT_THAT(queued.get(), StatusIs(absl::StatusCode::kCancelled, _));
+  EXPECT_TRUE(PollUntil([this] {
+    return Sample("blendseg_jobs_running") == 0 && Sample("blendseg_jobs_queued") == 0;
+  }));
+}
+
 TEST_F(MetricsTest, OnlyMetricsPathIsServed) {
   ASSERT_NO_FATAL_FAILURE(Start(MetricsConfig()));
   absl::StatusOr<HttpResponse> response = HttpGet(server_->metrics_port(), "/other");
@@ -249,6 +310,26 @@ TEST(MetricsEndpointTest, BadOrTakenAddressFailsToStart) {
   taken.metrics_listen = absl::StrCat("127.0.0.1:", (*first)->metrics_port());
   EXPECT_THAT(BlendSegServer::Start(taken),
               StatusIs(absl::StatusCode::kUnavailable, HasSubstr("cannot serve metrics")));
+}
+
+TEST(MetricsEndpointTest, StoppingTheServerClosesTheEndpointPromptly) {
+  absl::StatusOr<std::unique_ptr<BlendSegServer>> started = BlendSegServer::Start(MetricsConfig());
+  ASSERT_THAT(started, IsOk());
+  std::unique_ptr<BlendSegServer> server = *std::move(started);
+  const int port = server->metrics_port();
+  absl::StatusOr<HttpResponse> response = HttpGet(port, "/metrics");
+  ASSERT_THAT(response, IsOk());
+  EXPECT_EQ(response->status, 200);
+
+  // Shutdown and destruction, as blendseg-server's main() stops it. The
+  // bound is generous: the stop measures ~10 ms; unfixed it is ~2 s.
+  const auto start = std::chrono::steady_clock::now();
+  server->Shutdown();
+  server.reset();
+  const auto took = std::chrono::steady_clock::now() - start;
+  EXPECT_LT(took, std::chrono::seconds(1))
+      << std::chrono::duration<double, std::milli>(took).count() << " ms";
+  EXPECT_THAT(HttpGet(port, "/metrics"), StatusIs(absl::StatusCode::kUnavailable, _));
 }
 
 TEST(ServerMetricsTest, SerializeHasEveryFamilyFromTheStart) {

@@ -9,7 +9,8 @@
 //   DeadlineInStageTest  the call's deadline passes in the middle of the
 //                        stage;
 // and in both the worker must be free again within 100 ms, the server stay
-// up and the metrics count the call as cancelled / past its deadline.
+// up and the metrics count the call as cancelled / past its deadline (also
+// when the client's deadline passed first: see DeadlineInStageTest).
 //
 // "The worker is free" is observed, not inferred: with one worker, a probe
 // call (a Segment of a small cube) waits in the queue behind the job under
@@ -23,10 +24,9 @@
 // waiting in the queue sees.
 //
 // Every wait is bounded (kWaitLimit, and every call has a deadline). The
-// cases of a suite share one server (tearing down a server with a metrics
-// endpoint takes ~2 s) and one warm-up run per RPC (when each stage starts
-// and how long it runs), so tests/server/CMakeLists.txt registers the binary
-// as one ctest test rather than one process per case.
+// cases of a suite share one server and one warm-up run per RPC (when each
+// stage starts and how long it runs), so tests/server/CMakeLists.txt
+// registers the binary as one ctest test rather than one process per case.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -94,16 +94,13 @@ constexpr double kMinDeadlineStageMs = 50;
 // the pace from run to run) is skipped, saying so.
 constexpr int kDeadlineAttempts = 4;
 
-// Known gap of server/service.cc: the server's copy of a call's deadline
-// can fall after the client's, by the rounding of grpc-timeout (gRPC sends
-// whole milliseconds below 1 s, coarser steps above: every call of these
-// cases with a budget over 1 s) and, on a loaded machine, now and then by a
-// few milliseconds below 1 s too. The client's own deadline then ends the
-// call first: the server sees a cancellation before its deadline and, past
-// the 5 ms slack of StreamReactor::Complete, records the call as CANCELLED
-// rather than DEADLINE_EXCEEDED. So the deadline cases check that the server
-// never counts more calls past their deadline than expired, and print how
-// many it counted as cancelled.
+// The server's copy of a call's deadline falls after the client's, by the
+// rounding of grpc-timeout (gRPC sends whole milliseconds below 1 s, three
+// significant figures above: every call of these cases with a budget over
+// 1 s) and the request's transit. The client's own deadline then ends the
+// call first, and the server sees a cancellation before its deadline; it
+// must still record the call DEADLINE_EXCEEDED (tests/server/deadline_test
+// checks that on its own).
 
 // ---------------------------------------------------------------------------
 // Stages.
@@ -892,10 +889,12 @@ TEST_P(DeadlineInStageTest, IsDeadlineExceededAndFreesTheWorkerWithin100Ms) {
   if (span->duration_ms < kMinDeadlineStageMs) GTEST_SKIP() << too_short(*span);
 
   int expired = 0;
+  int measured = 0;  // MeasureStage calls, which cancel their job
   bool landed = false;
   for (int attempt = 0; attempt < kDeadlineAttempts && !landed; ++attempt) {
     if (attempt > 0) {
       // The job ran at another pace than in the warm-up: measure again here.
+      ++measured;
       span = MeasureStage(point);
       ASSERT_TRUE(span.has_value()) << "the job never reported " << PointName(point);
       if (span->duration_ms < kMinDeadlineStageMs) GTEST_SKIP() << too_short(*span);
@@ -910,15 +909,13 @@ TEST_P(DeadlineInStageTest, IsDeadlineExceededAndFreesTheWorkerWithin100Ms) {
 
   ASSERT_NO_FATAL_FAILURE(ExpectServerUp());
   ASSERT_TRUE(WaitAllRecorded());
-  const double counted = Delta(RequestsSeries(point.rpc, "DEADLINE_EXCEEDED"));
-  EXPECT_EQ(Delta(CancellationsSeries("deadline_exceeded")), counted);
-  // See the known gap at the top: an expired call may count as cancelled.
-  EXPECT_LE(counted, expired);
-  if (counted < expired) {
-    std::printf("[ note        ] %s: the server counted %d of %d expired calls CANCELLED (known "
-                "gap: its deadline falls after the client's)\n",
-                PointName(point).c_str(), expired - static_cast<int>(counted), expired);
-  }
+  // Every call that expired is recorded so, never as cancelled (see the
+  // top); only the MeasureStage calls cancel.
+  EXPECT_EQ(Delta(RequestsSeries(point.rpc, "DEADLINE_EXCEEDED")), expired);
+  EXPECT_EQ(Delta(CancellationsSeries("deadline_exceeded")), expired);
+  EXPECT_LE(Delta(RequestsSeries(point.rpc, "CANCELLED")), measured);
+  EXPECT_EQ(Delta(CancellationsSeries("cancelled")),
+            Delta(RequestsSeries(point.rpc, "CANCELLED")));
   if (!landed) {
     GTEST_SKIP() << "none of " << kDeadlineAttempts << " deadlines passed while "
                  << PointName(point) << " ran (the job's pace changed from run to run)";
