@@ -64,6 +64,29 @@ void JobPool::WorkerLoop() {
   }
 }
 
+void JobPool::DropCancelled() {
+  std::vector<std::shared_ptr<Entry>> dropped;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (auto it = queue_.begin(); it != queue_.end();) {
+      const Job& job = (*it)->job;
+      if (job.is_cancelled && job.is_cancelled()) {
+        dropped.push_back(std::move(*it));
+        it = queue_.erase(it);
+      } else {
+        ++it;
+      }
+    }
+  }
+  if (dropped.empty()) return;
+  for (const std::shared_ptr<Entry>& entry : dropped) {
+    if (entry->job.drop) {
+      entry->job.drop(absl::CancelledError("the call was cancelled while its job was queued"));
+    }
+  }
+  idle_cv_.notify_all();
+}
+
 bool JobPool::WaitIdle(std::chrono::steady_clock::time_point deadline) {
   std::unique_lock<std::mutex> lock(mu_);
   return idle_cv_.wait_until(lock, deadline,

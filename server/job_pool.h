@@ -58,6 +58,12 @@ class JobPool {
   // On error the job's callbacks are not called.
   absl::Status Submit(Job job);
 
+  // DropCancelled drops (drop() with CANCELLED) every queued job whose
+  // is_cancelled() is true now: a call cancelled while it waits frees its
+  // place in the queue, and ends, at once instead of when a worker reaches
+  // it. Thread-safe; the drops run on the calling thread.
+  void DropCancelled();
+
   // WaitIdle blocks until no job is queued or running, or until `deadline`.
   // Returns true when the pool became idle.
   bool WaitIdle(std::chrono::steady_clock::time_point deadline);

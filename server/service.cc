@@ -58,9 +58,13 @@ constexpr Stage kStages[] = {
 // the server counts it from when the request arrived. ClientDeadlineLead is
 // how long before the server's copy of the deadline the client's can pass:
 // one rounding step, under 1% of `timeout`, and a slack for the request's
-// transit and gRPC's millisecond clocks.
+// transit (the server counts from its arrival: tens of milliseconds later
+// on a loaded machine, which made 2 of 4 expired calls count CANCELLED with
+// 10 ms) and gRPC's millisecond clocks. A client that really cancels inside
+// that window has ended its call already; only the log and the metrics
+// then name the deadline instead.
 Clock::duration ClientDeadlineLead(Clock::duration timeout) {
-  constexpr auto kSlack = std::chrono::milliseconds(10);
+  constexpr auto kSlack = std::chrono::milliseconds(100);
   return std::max<Clock::duration>(std::chrono::milliseconds(1), timeout / 100) + kSlack;
 }
 
@@ -367,6 +371,8 @@ void StreamReactor<Response>::OnCancel() {
     call_->cancelled_at = Clock::now();
   }
   call_->cancel.Cancel();
+  // A job still waiting for a worker ends now, freeing its queue slot.
+  call_->service->pool_->DropCancelled();
 }
 
 template <typename Response>

@@ -735,6 +735,9 @@ TEST_F(EditServiceTest, AnEditCancelledWhileQueuedNeverRuns) {
   queued_context.TryCancel();
   ASSERT_TRUE(Ready(queued));
   EXPECT_THAT(queued.get(), StatusIs(absl::StatusCode::kCancelled, ::testing::_));
+  // The client's call ends at TryCancel, before the server hears of it; the
+  // server drops the queued job once it does.
+  ASSERT_TRUE(WaitQueued(0)) << "the cancelled Edit stayed in the queue";
 
   holding.Release();
   ASSERT_TRUE(Ready(first));

@@ -132,6 +132,39 @@ TEST(JobPoolTest, JobCancelledWhileQueuedIsDroppedWithoutRunning) {
   EXPECT_TRUE(later_ran);
 }
 
+TEST(JobPoolTest, DropCancelledEndsCancelledQueuedJobsAtOnceAndKeepsTheOthers) {
+  JobPool pool(/*workers=*/1, /*max_queue=*/4);
+  Notification started, release;
+  ASSERT_THAT(pool.Submit(BlockingJob(&started, &release)), IsOk());
+  ASSERT_TRUE(started.WaitFor());
+
+  std::atomic<bool> cancelled{false};
+  bool ran = false;
+  absl::Status dropped_with = absl::OkStatus();
+  JobPool::Job job;
+  job.run = [&ran] { ran = true; };
+  job.drop = [&dropped_with](const absl::Status& why) { dropped_with = why; };
+  job.is_cancelled = [&cancelled] { return cancelled.load(); };
+  ASSERT_THAT(pool.Submit(std::move(job)), IsOk());
+  bool later_ran = false;
+  JobPool::Job later;
+  later.run = [&later_ran] { later_ran = true; };
+  later.is_cancelled = [] { return false; };
+  ASSERT_THAT(pool.Submit(std::move(later)), IsOk());
+
+  pool.DropCancelled();  // nothing cancelled yet
+  EXPECT_EQ(pool.queued(), 2u);
+  cancelled = true;
+  pool.DropCancelled();
+  // Dropped while the worker is still held: the queue slot is free now.
+  EXPECT_THAT(dropped_with, StatusIs(absl::StatusCode::kCancelled, HasSubstr("queued")));
+  EXPECT_EQ(pool.queued(), 1u);
+  release.Notify();
+  ASSERT_TRUE(pool.WaitIdle(Later()));
+  EXPECT_FALSE(ran);
+  EXPECT_TRUE(later_ran);
+}
+
 TEST(JobPoolTest, ShutdownDropsQueuedJobsAndCancelsRunningOnes) {
   JobPool pool(/*workers=*/1, /*max_queue=*/4);
   Notification started, cancel_requested;
