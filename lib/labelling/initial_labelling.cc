@@ -24,15 +24,15 @@ double DescriptorDistance(const FaceCurvature& c, int32_t i, int32_t j) {
 
 }  // namespace
 
-absl::StatusOr<InitialLabelling> RunInitialLabelling(const Mesh& mesh, const FaceGraph& graph,
+InitialLabellingProblem BuildInitialLabellingProblem(const Mesh& mesh, const FaceGraph& graph,
                                                      const FaceCurvature& curvature,
-                                                     const InitialLabellingOptions& options,
-                                                     const RunContext& context) {
+                                                     const InitialLabellingOptions& options) {
   const int32_t num_faces = static_cast<int32_t>(mesh.faces.size());
   const double length = options.curvature_length * PartDiameter(mesh);
   const double xi = options.xi * ComputeEdgeLengthStats(mesh).mean;
 
-  PottsProblem problem;
+  InitialLabellingProblem out;
+  PottsProblem& problem = out.problem;
   problem.num_nodes = num_faces;
   problem.num_labels = 3;
   problem.unary.resize(static_cast<size_t>(num_faces) * 3);
@@ -48,33 +48,40 @@ absl::StatusOr<InitialLabelling> RunInitialLabelling(const Mesh& mesh, const Fac
     problem.unary[3 * f + 1] = 1 - p_blend;
     problem.unary[3 * f + 2] = 1 - p_irregular;
   }
-  // The set-up takes tens of milliseconds on a large mesh before the
-  // solver's first check.
-  if (absl::Status status = context.Check(Stage::kInitialLabelling); !status.ok()) return status;
   problem.edges.reserve(graph.arcs.size());
   problem.edge_weights.reserve(graph.arcs.size());
   // V_ij = 1 for different labels, c_ij for equal ones: Potts weight
   // beta1 * (1 - c_ij) plus the label-independent constant beta1 * c_ij.
-  double constant_energy = 0;
   for (const FaceGraph::Arc& arc : graph.arcs) {
     const double same_label_cost = std::min(1.0, xi * DescriptorDistance(curvature, arc.f, arc.g));
     problem.edges.push_back({arc.f, arc.g});
     problem.edge_weights.push_back(options.beta1 * (1.0 - same_label_cost));
-    constant_energy += options.beta1 * same_label_cost;
+    out.constant_energy += options.beta1 * same_label_cost;
   }
+  return out;
+}
+
+absl::StatusOr<InitialLabelling> RunInitialLabelling(const Mesh& mesh, const FaceGraph& graph,
+                                                     const FaceCurvature& curvature,
+                                                     const InitialLabellingOptions& options,
+                                                     const RunContext& context) {
+  // The set-up takes tens of milliseconds on a large mesh before the
+  // solver's first check.
+  if (absl::Status status = context.Check(Stage::kInitialLabelling); !status.ok()) return status;
+  const InitialLabellingProblem built = BuildInitialLabellingProblem(mesh, graph, curvature, options);
   if (absl::Status status = context.Check(Stage::kInitialLabelling); !status.ok()) return status;
   context.Report(Stage::kInitialLabelling, 0.1, "solving 3-label MRF");
 
-  const CancelToken* cancel = context.cancel;
-  auto solution = SolvePotts(problem, /*max_rounds=*/10, cancel);
+  auto solution = SolvePotts(built.problem, /*max_rounds=*/10, context.cancel);
   if (!solution.ok()) return solution.status();
 
+  const int32_t num_faces = static_cast<int32_t>(mesh.faces.size());
   InitialLabelling out;
   out.face_class.resize(num_faces);
   for (int32_t f = 0; f < num_faces; ++f) {
     out.face_class[f] = static_cast<InitialClass>(solution->labels[f] + 1);
   }
-  out.energy = solution->energy + constant_energy;
+  out.energy = solution->energy + built.constant_energy;
   return out;
 }
 

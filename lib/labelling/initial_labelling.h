@@ -10,6 +10,7 @@
 #include "absl/status/statusor.h"
 #include "common/stage.h"
 #include "curvature/curvature.h"
+#include "labelling/mrf.h"
 #include "mesh/face_graph.h"
 #include "mesh/mesh.h"
 
@@ -48,6 +49,19 @@ absl::StatusOr<InitialLabelling> RunInitialLabelling(const Mesh& mesh, const Fac
                                                      const FaceCurvature& curvature,
                                                      const InitialLabellingOptions& options,
                                                      const RunContext& context);
+
+// InitialLabellingProblem is eq. 2 as a Potts problem: one node per face,
+// labels 0..2 = quadric, blend, irregular; eq. 2's energy is the Potts
+// energy plus constant_energy (the label-independent part of the smoothness
+// term). RunInitialLabelling solves it; it is exposed so that tests and
+// benchmarks can run the solver on real problems with options of their own.
+struct InitialLabellingProblem {
+  PottsProblem problem;
+  double constant_energy = 0;
+};
+InitialLabellingProblem BuildInitialLabellingProblem(const Mesh& mesh, const FaceGraph& graph,
+                                                     const FaceCurvature& curvature,
+                                                     const InitialLabellingOptions& options);
 
 }  // namespace blendseg
 

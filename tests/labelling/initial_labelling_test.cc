@@ -1,11 +1,12 @@
-// Stage-1 labelling on a rounded box with known fillets, and its invariance
-// to units and pose.
+// Stage-1 labelling on a rounded box with known fillets, its invariance to
+// units and pose, and its Potts problem solved with bounded cuts.
 #include "labelling/initial_labelling.h"
 
 #include <Eigen/Geometry>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "labelling/mrf.h"
 #include "mesh/face_graph.h"
 #include "shapes/shapes.h"
 #include "testing/status_matchers.h"
@@ -76,6 +77,54 @@ TEST(InitialLabellingTest, LabelsUnchangedUnderUniformScalingAndRigidMotion) {
     int differing = 0;
     for (size_t f = 0; f < labels.size(); ++f) differing += labels[f] != reference[f];
     EXPECT_EQ(differing, 0);
+  }
+}
+
+// The bench and the tests below solve BuildInitialLabellingProblem's
+// problem: solved with the stage's defaults, it gives the stage's labels and
+// eq. 2 energy.
+TEST(InitialLabellingTest, BuiltProblemSolvesToTheStageLabelling) {
+  const LabelledMesh box = TestBox();
+  const FaceGraph graph = BuildFaceGraph(box.mesh);
+  auto curvature = ComputeFaceCurvature(box.mesh, graph, CurvatureOptions{}, RunContext{});
+  ASSERT_THAT(curvature, IsOk());
+  auto stage =
+      RunInitialLabelling(box.mesh, graph, *curvature, InitialLabellingOptions{}, RunContext{});
+  ASSERT_THAT(stage, IsOk());
+  const InitialLabellingProblem built =
+      BuildInitialLabellingProblem(box.mesh, graph, *curvature, InitialLabellingOptions{});
+  auto solution = SolvePotts(built.problem);
+  ASSERT_THAT(solution, IsOk());
+  ASSERT_EQ(solution->labels.size(), stage->face_class.size());
+  for (size_t f = 0; f < stage->face_class.size(); ++f) {
+    ASSERT_EQ(static_cast<InitialClass>(solution->labels[f] + 1), stage->face_class[f]) << f;
+  }
+  EXPECT_NEAR(solution->energy + built.constant_energy, stage->energy, 1e-6 * stage->energy);
+}
+
+// Blocks far smaller than the mesh (22K faces) but not than its surfaces
+// (an edge fillet has ~1000 faces; blocks of 1000 lose 3e-4 of the energy):
+// block moves find the whole-graph labelling.
+TEST(InitialLabellingTest, BlockMovesMatchTheWholeGraphOnARoundedBox) {
+  const LabelledMesh box = TestBox();
+  const FaceGraph graph = BuildFaceGraph(box.mesh);
+  auto curvature = ComputeFaceCurvature(box.mesh, graph, CurvatureOptions{}, RunContext{});
+  ASSERT_THAT(curvature, IsOk());
+  const PottsProblem problem =
+      BuildInitialLabellingProblem(box.mesh, graph, *curvature, InitialLabellingOptions{}).problem;
+  PottsSolverOptions whole_graph;
+  whole_graph.max_nodes_per_cut = 0;
+  auto whole = SolvePotts(problem, whole_graph);
+  ASSERT_THAT(whole, IsOk());
+  for (int32_t cap : {2000, 6000}) {
+    SCOPED_TRACE(cap);
+    PottsSolverOptions bounded;
+    bounded.max_nodes_per_cut = cap;
+    auto blocks = SolvePotts(problem, bounded);
+    ASSERT_THAT(blocks, IsOk());
+    EXPECT_GT(blocks->cuts, 3 * problem.num_nodes / cap);  // a move per label and block
+    EXPECT_EQ(blocks->labels, whole->labels);
+    EXPECT_DOUBLE_EQ(blocks->energy, whole->energy);
   }
 }
 
