@@ -174,12 +174,6 @@ bool IsLastStage(const StagePoint& point) { return point == StagePoints(point.rp
 // gap, instead of failing. Remove an entry once its stage checks often
 // enough.
 std::string KnownGap(const StagePoint& point) {
-  if (point.stage == v1::STAGE_INITIAL_LABELLING) {
-    return "each alpha-expansion move of the stage-1 MRF is one max-flow call of CGAL's "
-           "Boykov-Kolmogorov solver, which has no cancellation hook (labelling/mrf.cc checks "
-           "before and after each): 20-50 ms on 140k faces on an idle 2-core machine, over "
-           "100 ms when the cores are contended";
-  }
   if (point.stage == v1::STAGE_EDIT) {
     return "lib/editing does not check cancellation while it moves the zone onto the new "
            "surface, re-triangulates it (CGAL isotropic remeshing, one call for every "
