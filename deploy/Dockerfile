@@ -4,6 +4,11 @@
 #   docker run --rm -p 50051:50051 blendseg [--workers N] [--max-faces N] ...
 #   docker exec CONTAINER blendseg health --server 127.0.0.1:50051
 #
+# With podman, build with --format docker: the default OCI image format has no
+# healthcheck field and drops the HEALTHCHECK below. deploy/container-smoke.sh
+# builds this file with podman from Debian packages alone (base images made
+# with debootstrap, no registry) and checks the image and a running container.
+#
 # Arguments after the image name are extra blendseg-server flags. On
 # `docker stop` the server gets SIGTERM and lets running jobs finish for
 # --shutdown-grace-ms (default 10000); give docker stop at least that long
