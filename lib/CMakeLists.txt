@@ -79,6 +79,8 @@ add_library(blendseg_editing STATIC
   editing/edit_targets.cc
   editing/new_trajectory.cc
   editing/planar_region.cc
+  editing/remesh_in_steps.cc
+  editing/self_intersections.cc
   editing/support_surface.cc)
 target_link_libraries(blendseg_editing PUBLIC blendseg_fitting blendseg_patches blendseg_mesh blendseg_common
                       PRIVATE absl::flat_hash_map absl::flat_hash_set CGAL::CGAL TBB::tbb)

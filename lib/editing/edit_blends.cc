@@ -23,9 +23,9 @@
 #include <string>
 
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
-#include <CGAL/Polygon_mesh_processing/remesh.h>
-#include <CGAL/Polygon_mesh_processing/self_intersections.h>
 #include <CGAL/Surface_mesh.h>
+#include <CGAL/boost/graph/Euler_operations.h>
+#include <CGAL/boost/graph/helpers.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
@@ -37,17 +37,21 @@
 #include "editing/edit_targets.h"
 #include "editing/new_trajectory.h"
 #include "editing/planar_region.h"
+#include "editing/remesh_in_steps.h"
+#include "editing/self_intersections.h"
 
 namespace blendseg {
 namespace {
 
-namespace PMP = CGAL::Polygon_mesh_processing;
 using Kernel = CGAL::Exact_predicates_inexact_constructions_kernel;
 using Point3 = Kernel::Point_3;
 using SurfaceMesh = CGAL::Surface_mesh<Point3>;
 using VertexIndex = SurfaceMesh::Vertex_index;
 using FaceIndex = SurfaceMesh::Face_index;
 using EdgeIndex = SurfaceMesh::Edge_index;
+
+constexpr int64_t kLoopCheckInterval = 1024;  // see Editor::CheckEvery
+constexpr size_t kParallelCheckBlock = 4096;  // see Editor::ParallelForChecked
 
 Point3 ToPoint(const Eigen::Vector3d& p) { return Point3(p.x(), p.y(), p.z()); }
 Eigen::Vector3d ToVector(const Point3& p) { return Eigen::Vector3d(p.x(), p.y(), p.z()); }
@@ -380,6 +384,27 @@ class Editor {
     return it == scene_.surfaces.end() ? nullptr : it->second.get();
   }
   bool sharpen() const { return spec_.operation == EditOperation::kSharpen; }
+
+  // ParallelForChecked is tbb::parallel_for over [0, n) (grain 256) in
+  // blocks of kParallelCheckBlock, cancellation checked before each: one
+  // loop over the 19K vertices of rounded_block runs ~15-30 ms, longer on
+  // larger meshes. `body` must be independent per item.
+  template <typename Body>
+  absl::Status ParallelForChecked(size_t n, const Body& body) const {
+    for (size_t begin = 0; begin < n; begin += kParallelCheckBlock) {
+      if (absl::Status s = context_.Check(Stage::kEdit); !s.ok()) return s;
+      tbb::parallel_for(
+          tbb::blocked_range<size_t>(begin, std::min(n, begin + kParallelCheckBlock), 256), body);
+    }
+    return absl::OkStatus();
+  }
+
+  // The long per-face loops of the zone and the move check cancellation
+  // every kLoopCheckInterval faces: 1024 faces take ~1-4 ms there on
+  // rounded_block x2, a whole loop up to ~100 ms.
+  absl::Status CheckEvery(int64_t* looped) const {
+    return ++*looped % kLoopCheckInterval == 0 ? context_.Check(Stage::kEdit) : absl::OkStatus();
+  }
 
   // Corners: trajectory ends of kind kCorner that share a ball centre.
   void FindCorners() {
@@ -732,10 +757,12 @@ class Editor {
     }
     // Support bands: within `margin` of the segment between the old and the
     // new contact point of the nearest ball.
+    int64_t looped = 0;
     for (size_t i = 0; i < scene_.targets.size(); ++i) {
       const EditTarget& t = scene_.targets[i];
       for (const SupportSurface* support : t.support) {
         for (int32_t f : scene_.patch_faces[support->patch_id]) {
+          if (absl::Status s = CheckEvery(&looped); !s.ok()) return s;
           if (in_zone_[f]) continue;
           for (int32_t v : mesh_.faces[f]) {
             const Eigen::Vector3d& p = mesh_.positions[v];
@@ -776,6 +803,7 @@ class Editor {
           return std::abs(before) <= margin || std::abs(after) <= margin || before * after < 0;
         };
         for (int32_t f : scene_.patch_faces[t.ends[e].third->patch_id]) {
+          if (absl::Status s = CheckEvery(&looped); !s.ok()) return s;
           for (int32_t v : mesh_.faces[f]) {
             const Eigen::Vector3d& p = mesh_.positions[v];
             if (((p - ends[0]).norm() <= reach || (p - ends[1]).norm() <= reach) && changes(p)) {
@@ -852,26 +880,28 @@ class Editor {
       end_interior[v] = zone && !is_border_[v] && all_end;
     }
     // Independent per vertex (reads the input, writes its own slot).
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, nv, 256), [&](const auto& range) {
+    absl::Status status = ParallelForChecked(nv, [&](const auto& range) {
       for (size_t v = range.begin(); v < range.end(); ++v) {
         if (in_zone_vertex_[v] && !is_border_[v] && !end_interior[v]) {
           positions_[v] = TargetOfOriginal(static_cast<int32_t>(v), false);
         }
       }
     });
+    if (!status.ok()) return status;
     SmoothEndFaces(end_interior);
-    absl::Status status = context_.Check(Stage::kEdit);
+    status = context_.Check(Stage::kEdit);
     if (!status.ok()) return status;
     // Labels on the moved surface, then snap vertices that lie close to a
     // piece border onto it, and cut the triangles that still cross one.
     labels_.assign(nv, {});
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, nv, 256), [&](const auto& range) {
+    status = ParallelForChecked(nv, [&](const auto& range) {
       for (size_t v = range.begin(); v < range.end(); ++v) {
         if (!in_zone_vertex_[v]) continue;
         bool stays = false;
         labels_[v] = LabelsOfOriginal(static_cast<int32_t>(v), positions_[v], false, &stays);
       }
     });
+    if (!status.ok()) return status;
     SnapToSpecialPoints();
     // The zone's triangles, refined where an edge spans more than one
     // border (a new blend narrower than the edges).
@@ -884,13 +914,16 @@ class Editor {
       const int32_t patch = face_patch[f];
       tri_end.push_back(IsEndFace(patch) ? patch : -1);
     }
-    RefineSpanningEdges(&tris, &tri_end);
+    status = RefineSpanningEdges(&tris, &tri_end);
+    if (!status.ok()) return status;
     CollectSweepEdges(tris, tri_end);
     // Vertices that lie on a border already (within 2 % of an edge) take
     // its labels. (Moving those within 30 % onto borders was measured: it
     // left more collinear caps and failed more GT edits.)
     const double reach = 0.02;
+    int64_t looped = 0;
     for (const Triangle& t : tris) {
+      if (absl::Status s = CheckEvery(&looped); !s.ok()) return s;
       for (int k = 0; k < 3; ++k) TrySnap(t[k], t[(k + 1) % 3], reach);
     }
     for (size_t v = 0; v < positions_.size(); ++v) {
@@ -898,7 +931,10 @@ class Editor {
         vertex_grid_[Cell(positions_[v])].push_back(static_cast<int32_t>(v));
       }
     }
-    for (size_t i = 0; i < tris.size(); ++i) CutTriangle(tris[i], tri_end[i]);
+    for (size_t i = 0; i < tris.size(); ++i) {
+      if (absl::Status s = CheckEvery(&looped); !s.ok()) return s;
+      CutTriangle(tris[i], tri_end[i]);
+    }
     return absl::OkStatus();
   }
 
@@ -1049,11 +1085,13 @@ class Editor {
 
   // Splits edges that span several borders at their midpoints (put on the
   // new surface), and their triangles with them, until none does.
-  void RefineSpanningEdges(std::vector<Triangle>* tris, std::vector<int32_t>* tri_end) {
+  absl::Status RefineSpanningEdges(std::vector<Triangle>* tris, std::vector<int32_t>* tri_end) {
+    int64_t looped = 0;
     for (int round = 0; round < 8; ++round) {
       CollectSweepEdges(*tris, *tri_end);
       std::map<std::pair<int32_t, int32_t>, int32_t> mid;
       for (const Triangle& t : *tris) {
+        if (absl::Status s = CheckEvery(&looped); !s.ok()) return s;
         for (int k = 0; k < 3; ++k) {
           const int32_t a = t[k], b = t[(k + 1) % 3];
           const auto key = std::minmax(a, b);
@@ -1067,7 +1105,7 @@ class Editor {
           mid[key] = id;
         }
       }
-      if (mid.empty()) return;
+      if (mid.empty()) return absl::OkStatus();
       std::vector<Triangle> out;
       std::vector<int32_t> out_end;
       for (size_t i = 0; i < tris->size(); ++i) {
@@ -1110,6 +1148,7 @@ class Editor {
       *tris = std::move(out);
       *tri_end = std::move(out_end);
     }
+    return absl::OkStatus();
   }
 
   // Whether the mesh edge a-b has a face outside the zone.
@@ -1437,6 +1476,7 @@ class Editor {
       }
       return ToPoint(self->ProjectOntoLabels(ToVector(sm.point(v)), labels));
     };
+    if (absl::Status s = context_.Check(Stage::kEdit); !s.ok()) return s;
     // The cut can leave slivers and caps where borders pass close to
     // vertices; clear them before CGAL sees them.
     CollapseShortEdges(edge_constrained, 0.25 * target);
@@ -1451,7 +1491,6 @@ class Editor {
         !s.ok()) {
       return s;
     }
-    // CGAL's remeshing cannot be interrupted; a cancelled job stops after it.
     if (absl::Status s = context_.Check(Stage::kEdit); !s.ok()) return s;
     // Narrow balls: their pieces again at their own target, then the two
     // rings of faces around them between that and the zone's, to grade the
@@ -1550,6 +1589,9 @@ class Editor {
     return out;
   }
 
+  // RemeshFaces is CGAL's isotropic remeshing of `faces`, projecting onto
+  // the new surface, every border between pieces and of the zone kept;
+  // cancellation is checked between its steps (RemeshInSteps).
   template <typename Projection>
   absl::Status RemeshFaces(const std::vector<FaceIndex>& faces, double target,
                            SurfaceMesh::Property_map<EdgeIndex, bool> edge_constrained,
@@ -1557,18 +1599,18 @@ class Editor {
                            SurfaceMesh::Property_map<FaceIndex, int32_t> face_label,
                            const Projection& project) {
     if (faces.empty() || options_.remesh_iterations == 0) return absl::OkStatus();
+    RemeshInStepsParams params;
+    params.target_edge_length = target;
+    params.iterations = options_.remesh_iterations;
+    params.edge_constrained = edge_constrained;
+    params.vertex_constrained = vertex_constrained;
+    params.face_patch = face_label;
+    params.project = project;
     try {
-      PMP::isotropic_remeshing(faces, target, sm_,
-                               CGAL::parameters::number_of_iterations(options_.remesh_iterations)
-                                   .edge_is_constrained_map(edge_constrained)
-                                   .vertex_is_constrained_map(vertex_constrained)
-                                   .protect_constraints(true)
-                                   .face_patch_map(face_label)
-                                   .projection_functor(project));
+      return RemeshInSteps(faces, params, &sm_, [this] { return context_.Check(Stage::kEdit); });
     } catch (const std::exception& e) {
       return absl::InternalError(absl::StrCat("re-triangulating the edit zone failed: ", e.what()));
     }
-    return absl::OkStatus();
   }
 
   // The inside of a flat end face is rebuilt from its moved border: where
@@ -1583,6 +1625,7 @@ class Editor {
       if (!IsUntouchedLabel(l) && IsEndFace(l)) regions[l].push_back(f);
     }
     for (const auto& [patch, faces] : regions) {
+      if (absl::Status s = context_.Check(Stage::kEdit); !s.ok()) return s;
       const SupportSurface* surface = SurfaceOf(patch);
       if (surface == nullptr || surface->fit.type != PrimitiveType::kPlane) continue;
       const auto& plane = std::get<PlaneParams>(surface->fit.params);
@@ -1883,26 +1926,34 @@ class Editor {
                                                mesh_.positions[t[2]]));
     }
     result_.statistics.min_angle_input = min_input;
-    // Checks: the zone and a ring around it do not intersect themselves.
-    std::set<FaceIndex> check(zone.begin(), zone.end());
-    for (FaceIndex f : zone) {
-      for (VertexIndex v : CGAL::vertices_around_face(sm_.halfedge(f), sm_)) {
-        for (FaceIndex g : CGAL::faces_around_target(sm_.halfedge(v), sm_)) {
-          if (g != SurfaceMesh::null_face()) check.insert(g);
+    // Checks: the zone and a ring around it do not intersect themselves
+    // (FindSelfIntersections: CGAL's test, but a deadline stops it).
+    if (options_.check_self_intersections) {
+      std::vector<bool> checked(sm_.number_of_faces() + sm_.number_of_removed_faces(), false);
+      for (FaceIndex f : zone) {
+        for (VertexIndex v : CGAL::vertices_around_face(sm_.halfedge(f), sm_)) {
+          for (FaceIndex g : CGAL::faces_around_target(sm_.halfedge(v), sm_)) {
+            if (g != SurfaceMesh::null_face()) checked[g.idx()] = true;
+          }
         }
       }
-    }
-    std::vector<FaceIndex> check_faces(check.begin(), check.end());
-    bool intersects = false;
-    try {
-      intersects = PMP::does_self_intersect(check_faces, sm_);
-    } catch (const std::exception& e) {
-      return absl::InternalError(absl::StrCat("checking the edited zone failed: ", e.what()));
-    }
-    if (intersects && options_.check_self_intersections) {
-      return absl::FailedPreconditionError(
-          "the edited surface would intersect itself (the new blends collide with other "
-          "geometry)");
+      std::vector<FaceIndex> check_faces;
+      for (FaceIndex f : sm_.faces()) {
+        if (checked[f.idx()]) check_faces.push_back(f);
+      }
+      absl::StatusOr<std::vector<FacePair>> intersections;
+      try {
+        intersections = FindSelfIntersections(check_faces, sm_, /*max_pairs=*/1,
+                                              [this] { return context_.Check(Stage::kEdit); });
+      } catch (const std::exception& e) {
+        return absl::InternalError(absl::StrCat("checking the edited zone failed: ", e.what()));
+      }
+      if (!intersections.ok()) return intersections.status();
+      if (!intersections->empty()) {
+        return absl::FailedPreconditionError(
+            "the edited surface would intersect itself (the new blends collide with other "
+            "geometry)");
+      }
     }
     if (!CGAL::is_valid_polygon_mesh(sm_)) {
       return absl::InternalError("the edited mesh is not a valid polygon mesh");

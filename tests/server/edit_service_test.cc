@@ -776,6 +776,9 @@ TEST_F(EditServiceTest, DeadlineOfAQueuedEditIsDeadlineExceededAndItNeverRuns) {
   ASSERT_TRUE(WaitQueued(1));
   ASSERT_TRUE(Ready(queued));
   EXPECT_THAT(queued.get(), StatusIs(absl::StatusCode::kDeadlineExceeded, ::testing::_));
+  // The client's deadline can pass before the server's cancel: the server
+  // drops the queued job once it sees it.
+  ASSERT_TRUE(WaitQueued(0)) << "the expired Edit stayed in the queue";
 
   holding.Release();
   ASSERT_TRUE(Ready(first));

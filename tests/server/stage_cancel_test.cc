@@ -173,13 +173,8 @@ bool IsLastStage(const StagePoint& point) { return point == StagePoints(point.rp
 // every other one, but when it is over the bound it is skipped, naming the
 // gap, instead of failing. Remove an entry once its stage checks often
 // enough.
-std::string KnownGap(const StagePoint& point) {
-  if (point.stage == v1::STAGE_EDIT) {
-    return "lib/editing does not check cancellation while it moves the zone onto the new "
-           "surface, re-triangulates it (CGAL isotropic remeshing, one call for every "
-           "iteration) or checks the result for self-intersections: up to ~450 ms measured on "
-           "the 17k-face box";
-  }
+std::string KnownGap(const StagePoint& /*point*/) {
+  // No stage has one at present.
   return {};
 }
 
