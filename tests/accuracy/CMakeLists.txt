@@ -7,6 +7,11 @@
 add_executable(blendseg-vsa-baseline vsa_baseline.cc)
 target_link_libraries(blendseg-vsa-baseline PRIVATE blendseg_mesh CGAL::CGAL)
 
+# Raw-CAD-style stand-ins (slivers on planes, few triangles across fillets)
+# decimated from the iso GT meshes; make_cad_style.sh builds the set.
+add_executable(blendseg-cad-style cad_style.cc)
+target_link_libraries(blendseg-cad-style PRIVATE blendseg_mesh CGAL::CGAL)
+
 find_program(BLENDSEG_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(NOT BLENDSEG_PYTHON3)
   find_program(BLENDSEG_PYTHON3 NAMES python3)
