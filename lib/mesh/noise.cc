@@ -9,6 +9,7 @@
 #include <tbb/enumerable_thread_specific.h>
 
 #include "common/parallel.h"
+#include "mesh/part_scale.h"
 
 namespace blendseg {
 namespace {
@@ -18,6 +19,14 @@ namespace {
 // residual rms values into sigma.
 constexpr double kQuartileOfUnitRms = 0.83;
 constexpr int kMinRingPoints = 10;
+// A two-ring wider than this share of the part diameter is not a local
+// sample of the surface: on a raw CAD tessellation (planes without inner
+// vertices, fillets as strips) every vertex sits on an edge or a corner and
+// its two-ring spans whole faces; its residual measures the part's shape,
+// not noise (a 36-face chamfered block came out at sigma = 14 mm, and
+// every face then fitted one sphere). Scans are dense: their rings span a
+// few edge lengths.
+constexpr double kMaxRingExtent = 0.1;
 
 }  // namespace
 
@@ -46,6 +55,7 @@ absl::StatusOr<double> EstimateNoiseSigma(const Mesh& mesh, const RunContext& co
                               .cross(mesh.positions[t[2]] - mesh.positions[t[0]]);
   }
 
+  const double max_extent = kMaxRingExtent * PartDiameter(mesh);
   std::vector<double> residual(num_vertices, -1.0);
   struct Scratch {
     std::vector<int32_t> stamp;
@@ -84,7 +94,7 @@ absl::StatusOr<double> EstimateNoiseSigma(const Mesh& mesh, const RunContext& co
       // well conditioned at any unit.
       double extent = 0;
       for (int32_t w : ring) extent = std::max(extent, (mesh.positions[w] - mesh.positions[v]).norm());
-      if (extent <= 0) continue;
+      if (extent <= 0 || extent > max_extent) continue;
       Eigen::Matrix<double, 6, 6> ata = Eigen::Matrix<double, 6, 6>::Zero();
       Eigen::Matrix<double, 6, 1> atz = Eigen::Matrix<double, 6, 1>::Zero();
       for (int32_t w : ring) {

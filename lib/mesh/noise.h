@@ -16,7 +16,9 @@ namespace blendseg {
 // corners also leave residuals, so the estimate is the lower quartile of
 // the per-vertex residuals (corrected for the quadric's six degrees of
 // freedom and, assuming Gaussian noise, to a standard deviation) rather than
-// a mean: edges are a minority of vertices on any part. An exact CAD
+// a mean: edges are a minority of vertices on any part. Vertices whose
+// two-ring spans more than a tenth of the part diameter are left out (on a
+// raw CAD tessellation, that is nearly all of them). An exact CAD
 // tessellation gives about 0 (floating-point and quantisation scatter).
 // `stage` names the stage in cancellation errors; no progress is reported.
 absl::StatusOr<double> EstimateNoiseSigma(const Mesh& mesh, const RunContext& context,

@@ -47,6 +47,8 @@ constexpr PrimitiveType kAllTypes[] = {PrimitiveType::kPlane, PrimitiveType::kSp
 constexpr PrimitiveType kCheapTypes[] = {PrimitiveType::kPlane, PrimitiveType::kSphere,
                                          PrimitiveType::kCylinder};
 constexpr int kMinFacesToFit = 3;
+// Noise per mean edge length below which a mesh counts as clean.
+constexpr double kCleanNoisePerEdge = 0.02;
 // SplitBySeeds: seeds per piece, faces per seed disc, the share of the
 // piece's area a grown region must cover, and regions taken per piece. A
 // region of a curved primitive may be smaller when its normals turn by
@@ -117,6 +119,10 @@ class Refiner {
       initial_faces[pieces.face_component[f]].push_back(f);
     }
     tolerance_ = std::max(options_.noise_factor * noise_, options_.tolerance_floor * diameter_);
+    // Noise under 2 % of the edge length turns face normals by about a
+    // degree: their sharp edges are the part's (raw CAD tessellations sit at
+    // 0-5e-4 of their edge, from chords; the noisy GT meshes at 0.06).
+    clean_ = noise_ <= kCleanNoisePerEdge * mean_edge_;
     normal_tolerance_ = options_.normal_tolerance + 2.0 * noise_ / std::max(mean_edge_, 1e-300);
     cos_normal_tolerance_ = std::cos(normal_tolerance_);
 
@@ -773,7 +779,23 @@ class Refiner {
     }
     std::vector<std::vector<int32_t>> split(num_parts);
     for (size_t i = 0; i < faces.size(); ++i) split[parts[i]].push_back(faces[i]);
-    for (std::vector<int32_t>& part : split) SplitAndFit(std::move(part), depth + 1, out);
+    for (std::vector<int32_t>& part : split) {
+      // A part of one or two faces cut out by sharp edges is a whole face
+      // of the part when it is flat: a raw CAD tessellation meshes a
+      // rectangle with two triangles, a chamfer's corner with one. It is
+      // too small for FitAndChoose (kMinFacesToFit), so it is tried as a
+      // plane on its own. Only on a clean mesh: noise makes sharp edges of
+      // its own, and its one-face planes would be kept as real small faces
+      // (the noisy GT meshes got 28 -> 48 and 91 -> 103 patches).
+      if (depth == 0 && clean_ && static_cast<int32_t>(part.size()) < kMinFacesToFit &&
+          !Cancelled()) {
+        std::optional<PrimitiveFit> plane =
+            ChooseFit(part, FitEach(Sample(part), {PrimitiveType::kPlane}));
+        out->emplace_back(std::move(part), std::move(plane));
+        continue;
+      }
+      SplitAndFit(std::move(part), depth + 1, out);
+    }
   }
 
   // The last split, for a piece whose surfaces meet smoothly and share a
@@ -1214,6 +1236,7 @@ class Refiner {
   absl::flat_hash_map<UnionKey, std::optional<PrimitiveFit>> union_tests_;
   double diameter_ = 1, mean_edge_ = 1;
   double noise_ = 0, tolerance_ = 0, normal_tolerance_ = 0, cos_normal_tolerance_ = 1;
+  bool clean_ = true;  // noise too small to make sharp edges (kCleanNoisePerEdge)
   std::vector<int32_t> face_region_;
   std::vector<Region> regions_;
 };

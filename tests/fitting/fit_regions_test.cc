@@ -10,7 +10,9 @@
 //   the whole, and each must still be found;
 // - a wavy free-form surface started from small blocks, each of which fits
 //   some curved primitive within the tolerance: it must come out as one
-//   free-form region, not a mosaic of primitives.
+//   free-form region, not a mosaic of primitives;
+// - a raw CAD tessellation of a box, two triangles per face, one region to
+//   start with: six planes.
 #include "refinement/fit_regions.h"
 
 #include <cmath>
@@ -192,6 +194,32 @@ TEST(RefineRegionsByFitting, KeepsAWavySurfaceOneFreeFormRegion) {
   EXPECT_GE(largest->second, 0.95 * mesh.faces.size())
       << refined->regions.size() << " regions; the largest has " << largest->second << " of "
       << mesh.faces.size() << " faces";
+}
+
+// A raw CAD tessellation meshes each face of a box with two triangles, and
+// a coarse mesh's superfacets take the whole box as one region. The sharp
+// edges cut it into two-triangle pieces, too few faces for a general fit;
+// each must still become its plane.
+TEST(RefineRegionsByFitting, FindsThePlanesOfARawTessellationOfTwoTrianglesEach) {
+  RoundedBoxSpec spec;
+  spec.size = Eigen::Vector3d(100, 60, 40);
+  spec.radius = 0;
+  spec.edge_length = 1000;  // one quad per face
+  const LabelledMesh box = MakeRoundedBox(spec);
+  ASSERT_EQ(box.mesh.faces.size(), 12u);
+  const FaceGraph graph = BuildFaceGraph(box.mesh);
+  const std::vector<int32_t> one_region(12, 0);
+  const std::vector<InitialClass> classes(12, InitialClass::kQuadric);
+  absl::StatusOr<FitRegions> refined =
+      RefineRegionsByFitting(box.mesh, graph, one_region, classes, FitRegionOptions{}, {});
+  ASSERT_TRUE(refined.ok()) << refined.status();
+  ASSERT_EQ(refined->regions.size(), 6u);
+  for (const FittedRegion& region : refined->regions) {
+    ASSERT_TRUE(region.fit.has_value());
+    EXPECT_EQ(region.fit->type, PrimitiveType::kPlane);
+    ASSERT_EQ(region.faces.size(), 2u);
+    EXPECT_EQ(box.face_patch[region.faces[0]], box.face_patch[region.faces[1]]);
+  }
 }
 
 }  // namespace
