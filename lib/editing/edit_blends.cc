@@ -34,6 +34,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "editing/ball_sweep.h"
+#include "editing/edit_surface_mesh.h"
 #include "editing/edit_targets.h"
 #include "editing/new_trajectory.h"
 #include "editing/planar_region.h"
@@ -45,7 +46,7 @@ namespace {
 
 using Kernel = CGAL::Exact_predicates_inexact_constructions_kernel;
 using Point3 = Kernel::Point_3;
-using SurfaceMesh = CGAL::Surface_mesh<Point3>;
+using SurfaceMesh = EditSurfaceMesh;
 using VertexIndex = SurfaceMesh::Vertex_index;
 using FaceIndex = SurfaceMesh::Face_index;
 using EdgeIndex = SurfaceMesh::Edge_index;

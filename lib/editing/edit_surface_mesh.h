@@ -1,5 +1,5 @@
 // edit_surface_mesh.h: the CGAL mesh the edit stage re-triangulates its zone
-// in (planar_region.h declares the same alias).
+// in, shared by the editing steps that work on it.
 #ifndef BLENDSEG_EDITING_EDIT_SURFACE_MESH_H_
 #define BLENDSEG_EDITING_EDIT_SURFACE_MESH_H_
 

@@ -10,16 +10,12 @@
 #include <cstdint>
 #include <vector>
 
-#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
-#include <CGAL/Surface_mesh.h>
 #include <Eigen/Core>
 
 #include "absl/status/statusor.h"
+#include "editing/edit_surface_mesh.h"
 
 namespace blendseg {
-
-using EditSurfaceMesh =
-    CGAL::Surface_mesh<CGAL::Exact_predicates_inexact_constructions_kernel::Point_3>;
 
 // RetriangulatePlanarRegion replaces the faces `region` of `mesh` by a
 // triangulation of the plane area their border loops enclose: a constrained

@@ -85,7 +85,6 @@
 // Exit status: 0 on success, 1 on a runtime error, 2 on a usage error.
 #include <algorithm>
 #include <array>
-#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -115,6 +114,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "mesh/mesh.h"
 #include "mesh/mesh_io.h"
@@ -168,23 +168,9 @@ int Usage(const std::string& message) {
   return 2;
 }
 
-bool ParseSize(const std::string& s, std::size_t* out) {
-  if (s.empty() || s[0] == '-') return false;
-  char* end = nullptr;
-  errno = 0;
-  const unsigned long long v = std::strtoull(s.c_str(), &end, 10);
-  if (errno != 0 || end == s.c_str() || *end != '\0') return false;
-  *out = static_cast<std::size_t>(v);
-  return true;
-}
-
+// A finite number (absl::SimpleAtod also takes inf and nan).
 bool ParseDouble(const std::string& s, double* out) {
-  char* end = nullptr;
-  errno = 0;
-  const double v = std::strtod(s.c_str(), &end);
-  if (errno != 0 || end == s.c_str() || *end != '\0' || !std::isfinite(v)) return false;
-  *out = v;
-  return true;
+  return absl::SimpleAtod(s, out) && std::isfinite(*out);
 }
 
 std::string Num(double v) {
@@ -235,7 +221,7 @@ absl::StatusOr<GtMesh> ReadGtPly(const std::string& path) {
     if (want.back() == '#') {
       const std::string prefix = want.substr(0, want.size() - 1);
       ok =
-          line.rfind(prefix, 0) == 0 && ParseSize(line.substr(prefix.size()), &counts[count_index]);
+          line.rfind(prefix, 0) == 0 && absl::SimpleAtoi(line.substr(prefix.size()), &counts[count_index]);
       if (ok) ++count_index;
     } else {
       ok = line == want;
@@ -1241,7 +1227,7 @@ int main(int argc, char** argv) {
     auto value = [&]() -> const char* { return i + 1 < argc ? argv[++i] : nullptr; };
     if (arg == "--faces") {
       const char* v = value();
-      if (v == nullptr || !ParseSize(v, &options.target_faces) || options.target_faces < 4)
+      if (v == nullptr || !absl::SimpleAtoi(v, &options.target_faces) || options.target_faces < 4)
         return Usage("--faces needs an integer >= 4");
     } else if (arg == "--ratio") {
       const char* v = value();

@@ -38,6 +38,7 @@
 namespace blendseg::server {
 namespace {
 
+using ::blendseg::testing::CancellationsSeries;
 using ::blendseg::testing::HttpGet;
 using ::blendseg::testing::HttpResponse;
 using ::blendseg::testing::IsOk;
@@ -91,11 +92,7 @@ class HoldingRunner {
 };
 
 std::string RequestsSeries(Rpc rpc, const char* code) {
-  return absl::StrCat("blendseg_requests_total{code=\"", code, "\",rpc=\"", RpcName(rpc), "\"}");
-}
-
-std::string CancellationsSeries(const char* reason) {
-  return absl::StrCat("blendseg_cancellations_total{reason=\"", reason, "\"}");
+  return ::blendseg::testing::RequestsSeries(RpcName(rpc), code);
 }
 
 class DeadlineClassificationTest : public ::testing::Test {

@@ -105,31 +105,44 @@ TEST(JobPoolTest, RunsQueuedJobsInSubmissionOrder) {
   EXPECT_THAT(order, ElementsAre(0, 1, 2, 3, 4, 5));
 }
 
+// QueuedPair makes two jobs to queue behind a held worker, recording what
+// becomes of them: one that `cancelled` cancels, then a plain one.
+struct QueuedPair {
+  std::atomic<bool> cancelled{false};
+  bool ran = false, plain_ran = false;
+  absl::Status dropped_with = absl::OkStatus();
+
+  JobPool::Job Cancellable() {
+    JobPool::Job job;
+    job.run = [this] { ran = true; };
+    job.drop = [this](const absl::Status& why) { dropped_with = why; };
+    job.is_cancelled = [this] { return cancelled.load(); };
+    return job;
+  }
+  JobPool::Job Plain() {
+    JobPool::Job job;
+    job.run = [this] { plain_ran = true; };
+    job.is_cancelled = [] { return false; };
+    return job;
+  }
+};
+
 TEST(JobPoolTest, JobCancelledWhileQueuedIsDroppedWithoutRunning) {
   JobPool pool(/*workers=*/1, /*max_queue=*/4);
   Notification started, release;
   ASSERT_THAT(pool.Submit(BlockingJob(&started, &release)), IsOk());
   ASSERT_TRUE(started.WaitFor());
 
-  std::atomic<bool> cancelled{false};
-  bool ran = false;
-  absl::Status dropped_with = absl::OkStatus();
-  JobPool::Job job;
-  job.run = [&ran] { ran = true; };
-  job.drop = [&dropped_with](const absl::Status& why) { dropped_with = why; };
-  job.is_cancelled = [&cancelled] { return cancelled.load(); };
-  ASSERT_THAT(pool.Submit(std::move(job)), IsOk());
-  bool later_ran = false;
-  JobPool::Job later;
-  later.run = [&later_ran] { later_ran = true; };
-  ASSERT_THAT(pool.Submit(std::move(later)), IsOk());
+  QueuedPair jobs;
+  ASSERT_THAT(pool.Submit(jobs.Cancellable()), IsOk());
+  ASSERT_THAT(pool.Submit(jobs.Plain()), IsOk());
 
-  cancelled = true;
+  jobs.cancelled = true;
   release.Notify();
   ASSERT_TRUE(pool.WaitIdle(Later()));
-  EXPECT_FALSE(ran);
-  EXPECT_THAT(dropped_with, StatusIs(absl::StatusCode::kCancelled, HasSubstr("queued")));
-  EXPECT_TRUE(later_ran);
+  EXPECT_FALSE(jobs.ran);
+  EXPECT_THAT(jobs.dropped_with, StatusIs(absl::StatusCode::kCancelled, HasSubstr("queued")));
+  EXPECT_TRUE(jobs.plain_ran);
 }
 
 TEST(JobPoolTest, DropCancelledEndsCancelledQueuedJobsAtOnceAndKeepsTheOthers) {
@@ -138,31 +151,21 @@ TEST(JobPoolTest, DropCancelledEndsCancelledQueuedJobsAtOnceAndKeepsTheOthers) {
   ASSERT_THAT(pool.Submit(BlockingJob(&started, &release)), IsOk());
   ASSERT_TRUE(started.WaitFor());
 
-  std::atomic<bool> cancelled{false};
-  bool ran = false;
-  absl::Status dropped_with = absl::OkStatus();
-  JobPool::Job job;
-  job.run = [&ran] { ran = true; };
-  job.drop = [&dropped_with](const absl::Status& why) { dropped_with = why; };
-  job.is_cancelled = [&cancelled] { return cancelled.load(); };
-  ASSERT_THAT(pool.Submit(std::move(job)), IsOk());
-  bool later_ran = false;
-  JobPool::Job later;
-  later.run = [&later_ran] { later_ran = true; };
-  later.is_cancelled = [] { return false; };
-  ASSERT_THAT(pool.Submit(std::move(later)), IsOk());
+  QueuedPair jobs;
+  ASSERT_THAT(pool.Submit(jobs.Cancellable()), IsOk());
+  ASSERT_THAT(pool.Submit(jobs.Plain()), IsOk());
 
   pool.DropCancelled();  // nothing cancelled yet
   EXPECT_EQ(pool.queued(), 2u);
-  cancelled = true;
+  jobs.cancelled = true;
   pool.DropCancelled();
   // Dropped while the worker is still held: the queue slot is free now.
-  EXPECT_THAT(dropped_with, StatusIs(absl::StatusCode::kCancelled, HasSubstr("queued")));
+  EXPECT_THAT(jobs.dropped_with, StatusIs(absl::StatusCode::kCancelled, HasSubstr("queued")));
   EXPECT_EQ(pool.queued(), 1u);
   release.Notify();
   ASSERT_TRUE(pool.WaitIdle(Later()));
-  EXPECT_FALSE(ran);
-  EXPECT_TRUE(later_ran);
+  EXPECT_FALSE(jobs.ran);
+  EXPECT_TRUE(jobs.plain_ran);
 }
 
 TEST(JobPoolTest, ShutdownDropsQueuedJobsAndCancelsRunningOnes) {

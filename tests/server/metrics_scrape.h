@@ -92,6 +92,15 @@ inline double SampleOf(int port, const std::string& series) {
   return it == samples.end() ? -1 : it->second;
 }
 
+// The series names of blendseg_requests_total for an RPC ("Segment",
+// "Edit") and status code, and of blendseg_cancellations_total for a reason.
+inline std::string RequestsSeries(const char* rpc, const char* code) {
+  return absl::StrCat("blendseg_requests_total{code=\"", code, "\",rpc=\"", rpc, "\"}");
+}
+inline std::string CancellationsSeries(const char* reason) {
+  return absl::StrCat("blendseg_cancellations_total{reason=\"", reason, "\"}");
+}
+
 }  // namespace blendseg::testing
 
 #endif  // BLENDSEG_TESTS_SERVER_METRICS_SCRAPE_H_
