@@ -410,15 +410,26 @@ TEST(MrfTest, DeadlineStopsTheSolverBetweenBlockCuts) {
     }
     return Clock::now() - start;
   };
-  const Clock::duration set_up = timed_solve(0);  // checks, rounding, blocks
-  const Clock::duration moves = timed_solve(1) - set_up;
+  // Timed three times each: the deadline comes from the fastest runs (so
+  // that a solve slowed by a loaded machine cannot finish before it: it
+  // would have to run twice as fast as its fastest timing), the allowed
+  // lateness from the slowest.
+  Clock::duration set_up = Clock::duration::max(), moves = Clock::duration::max();
+  Clock::duration slowest_moves = Clock::duration::zero();
+  for (int i = 0; i < 3; ++i) {
+    const Clock::duration this_set_up = timed_solve(0);  // checks, rounding, blocks
+    const Clock::duration this_moves = timed_solve(1) - this_set_up;
+    set_up = std::min(set_up, this_set_up);
+    moves = std::min(moves, this_moves);
+    slowest_moves = std::max(slowest_moves, this_moves);
+  }
 
   CancelToken token;
   const auto deadline = Clock::now() + set_up + moves / 2;
   token.SetDeadline(deadline);
   EXPECT_THAT(SolvePotts(p, options, &token),
               StatusIs(absl::StatusCode::kDeadlineExceeded, HasSubstr("alpha expansion")));
-  EXPECT_LT(Clock::now() - deadline, moves / 8);
+  EXPECT_LT(Clock::now() - deadline, slowest_moves / 8);
 }
 
 }  // namespace
