@@ -9,6 +9,7 @@
 #include <tbb/enumerable_thread_specific.h>
 
 #include "common/parallel.h"
+#include "common/status_macros.h"
 #include "mesh/part_scale.h"
 
 namespace blendseg {
@@ -27,10 +28,56 @@ constexpr int kMinRingPoints = 10;
 // every face then fitted one sphere). Scans are dense: their rings span a
 // few edge lengths.
 constexpr double kMaxRingExtent = 0.1;
+// Lower quartile of |z| for z standard normal.
+constexpr double kQuartileOfAbsNormal = 0.3186;
+// The arc estimate replaces the quadric one below this share of it.
+constexpr double kArcOverrides = 0.5;
+
+// The arc estimate: across each interior edge, how far the far vertex of
+// one face lies from the plane of the other, divided by its standard
+// deviation under unit noise (sqrt(1 + sum of squared barycentric
+// coordinates of its projection), as the plane itself moves with its
+// vertices' noise); the lower quartile, turned into sigma. On any exact
+// tessellation a good share of the arcs join coplanar faces (the two
+// triangles of a quad on a plane or a cylinder strip), which read 0
+// however coarse the mesh; the quadric estimate reads a coarse part's
+// shape as noise (two sharp boxes at 5 mm spacing: their two-rings all
+// reach over an edge).
+double ArcNoiseQuartile(const Mesh& mesh, const FaceGraph& graph) {
+  std::vector<double> scaled;
+  scaled.reserve(graph.arcs.size());
+  for (const FaceGraph::Arc& e : graph.arcs) {
+    const Triangle& tf = mesh.faces[e.f];
+    const Triangle& tg = mesh.faces[e.g];
+    int32_t far = -1;
+    for (int32_t w : tg) {
+      if (w != e.v0 && w != e.v1) far = w;
+    }
+    if (far < 0) continue;
+    const Eigen::Vector3d& p0 = mesh.positions[tf[0]];
+    const Eigen::Vector3d u = mesh.positions[tf[1]] - p0, v = mesh.positions[tf[2]] - p0;
+    const Eigen::Vector3d n = u.cross(v);
+    const double n2 = n.squaredNorm();
+    if (!(n2 > 0)) continue;
+    const Eigen::Vector3d q = mesh.positions[far] - p0;
+    const double height = q.dot(n) / std::sqrt(n2);
+    // Barycentric coordinates of q's projection: q = s u + t v + h n.
+    const double s_coord = q.cross(v).dot(n) / n2, t_coord = u.cross(q).dot(n) / n2;
+    const double r_coord = 1 - s_coord - t_coord;
+    const double spread =
+        std::sqrt(1 + r_coord * r_coord + s_coord * s_coord + t_coord * t_coord);
+    scaled.push_back(std::abs(height) / spread);
+  }
+  if (scaled.empty()) return -1;
+  const size_t quartile = scaled.size() / 4;
+  std::nth_element(scaled.begin(), scaled.begin() + quartile, scaled.end());
+  return scaled[quartile] / kQuartileOfAbsNormal;
+}
 
 }  // namespace
 
-absl::StatusOr<double> EstimateNoiseSigma(const Mesh& mesh, const RunContext& context,
+absl::StatusOr<double> EstimateNoiseSigma(const Mesh& mesh, const FaceGraph& graph,
+                                          const RunContext& context,
                                           Stage stage) {
   const int32_t num_vertices = static_cast<int32_t>(mesh.positions.size());
   if (num_vertices == 0 || mesh.faces.empty()) return 0.0;
@@ -130,10 +177,19 @@ absl::StatusOr<double> EstimateNoiseSigma(const Mesh& mesh, const RunContext& co
   for (double r : residual) {
     if (r >= 0) valid.push_back(r);
   }
+  // No local two-ring (a raw tessellation): no evidence of noise; the arcs
+  // there measure chords.
   if (valid.empty()) return 0.0;
   const size_t quartile = valid.size() / 4;
   std::nth_element(valid.begin(), valid.begin() + quartile, valid.end());
-  return valid[quartile] / kQuartileOfUnitRms;
+  const double quadric = valid[quartile] / kQuartileOfUnitRms;
+  BLENDSEG_RETURN_IF_ERROR(context.Check(stage));
+  const double arc = ArcNoiseQuartile(mesh, graph);
+  // On a dense scan both read the noise, the arc estimate 10-20 % low (the
+  // quadric's is the one calibrated: 0.067 against a true 0.064, the arcs'
+  // 0.053). Only an arc estimate under half the quadric's means that the
+  // two-rings read the part's shape: then it is the better bound.
+  return arc >= 0 && arc < kArcOverrides * quadric ? arc : quadric;
 }
 
 }  // namespace blendseg

@@ -5,6 +5,7 @@
 
 #include "absl/status/statusor.h"
 #include "common/stage.h"
+#include "mesh/face_graph.h"
 #include "mesh/mesh.h"
 
 namespace blendseg {
@@ -18,10 +19,14 @@ namespace blendseg {
 // freedom and, assuming Gaussian noise, to a standard deviation) rather than
 // a mean: edges are a minority of vertices on any part. Vertices whose
 // two-ring spans more than a tenth of the part diameter are left out (on a
-// raw CAD tessellation, that is nearly all of them). An exact CAD
-// tessellation gives about 0 (floating-point and quantisation scatter).
+// raw CAD tessellation, that is nearly all of them). A second estimate from
+// the arcs of `graph` (how far each face's far vertex lies off its
+// neighbour's plane) bounds it where every two-ring reaches over an edge or
+// a hole (coarse parts); the smaller is returned. An exact CAD tessellation
+// gives about 0 (floating-point and quantisation scatter).
 // `stage` names the stage in cancellation errors; no progress is reported.
-absl::StatusOr<double> EstimateNoiseSigma(const Mesh& mesh, const RunContext& context,
+absl::StatusOr<double> EstimateNoiseSigma(const Mesh& mesh, const FaceGraph& graph,
+                                          const RunContext& context,
                                           Stage stage);
 
 }  // namespace blendseg

@@ -68,8 +68,16 @@ constexpr size_t kParallelFaces = 2048;
 // Samples of at least this many points are fitted to several types in
 // parallel.
 constexpr size_t kParallelFitPoints = 2048;
+// Noise tilts a face's normal by a 2D Gaussian angle of rms tau, which
+// exceeds c tau with probability exp(-c^2): the normal test allows 2.63 tau
+// (0.1 %), a sharp arc needs 3 times the rms tilt difference of its faces
+// (1e-4).
+constexpr double kTiltQuantile = 2.63;
+constexpr double kSharpTiltQuantile = 3.0;
 // Largest piece AbsorbSmallRegions treats as a noise island.
 constexpr int32_t kMaxIslandFaces = 20;
+// Largest region DissolveRedundantRegions tests (its cost is linear in it).
+constexpr size_t kMaxDissolveFaces = 20000;
 
 // Returns from the enclosing Refiner method when the job was cancelled.
 #define BLENDSEG_CHECK_CANCEL()                                                 \
@@ -111,20 +119,14 @@ class Refiner {
         1));
     diameter_ = std::max(PartDiameter(mesh_), 1e-300);
     mean_edge_ = ComputeEdgeLengthStats(mesh_).mean;
-    BLENDSEG_ASSIGN_OR_RETURN(noise_, EstimateNoiseSigma(mesh_, context_, Stage::kPatches));
+    BLENDSEG_ASSIGN_OR_RETURN(noise_, EstimateNoiseSigma(mesh_, graph_, context_, Stage::kPatches));
     // The noise level sets the distance tolerance.
     const Components pieces = LabelComponents(graph_, initial);
     std::vector<std::vector<int32_t>> initial_faces(pieces.count);
     for (int32_t f = 0; f < num_faces_; ++f) {
       initial_faces[pieces.face_component[f]].push_back(f);
     }
-    tolerance_ = std::max(options_.noise_factor * noise_, options_.tolerance_floor * diameter_);
-    // Noise under 2 % of the edge length turns face normals by about a
-    // degree: their sharp edges are the part's (raw CAD tessellations sit at
-    // 0-5e-4 of their edge, from chords; the noisy GT meshes at 0.06).
-    clean_ = noise_ <= kCleanNoisePerEdge * mean_edge_;
-    normal_tolerance_ = options_.normal_tolerance + 2.0 * noise_ / std::max(mean_edge_, 1e-300);
-    cos_normal_tolerance_ = std::cos(normal_tolerance_);
+    SetNoise(noise_);
 
     // Fit every superfacet, in parallel: the cheap types first; cones and
     // tori (slow) only on superfacets that could be one surface (no sharp
@@ -175,6 +177,14 @@ class Refiner {
     BLENDSEG_CHECK_CANCEL();
     FitLeftovers(/*final_round=*/true);
     BLENDSEG_CHECK_CANCEL();
+    // On a noisy mesh the few-face bits go first, so that the pieces of a
+    // surface they separated meet; then regions its neighbours explain.
+    if (!clean_) {
+      AbsorbSmallRegions();
+      BLENDSEG_CHECK_CANCEL();
+    }
+    DissolveRedundantRegions();
+    BLENDSEG_CHECK_CANCEL();
     MergeCompatibleNeighbours();
     BLENDSEG_CHECK_CANCEL();
     MergeFreeFormMosaics();
@@ -184,6 +194,30 @@ class Refiner {
   }
 
  private:
+  // Sets the noise level and what follows from it: the distance tolerance,
+  // clean_, and the per-face normal and dihedral allowances.
+  void SetNoise(double sigma) {
+    noise_ = sigma;
+    tolerance_ = std::max(options_.noise_factor * noise_, options_.tolerance_floor * diameter_);
+    // Noise under 2 % of the edge length turns face normals by about a
+    // degree: their sharp edges are the part's (raw CAD tessellations sit at
+    // 0-5e-4 of their edge, from chords; the noisy GT meshes at 0.06).
+    clean_ = noise_ <= kCleanNoisePerEdge * mean_edge_;
+    // Noise tilts each face's normal: by noise_tilt_[f] rms (see
+    // NoiseTilt). The normal test allows the option's angle plus that tilt,
+    // and at least kTiltQuantile tilts (rejecting ~0.1 % of the faces of a
+    // surface for noise alone); a dihedral angle is sharp only beyond
+    // kSharpTiltQuantile combined tilts of its two faces.
+    cos_normal_tolerance_.resize(num_faces_);
+    noise_tilt_.resize(num_faces_);
+    for (int32_t f = 0; f < num_faces_; ++f) {
+      noise_tilt_[f] = NoiseTilt(f);
+      const double angle = std::max(options_.normal_tolerance + noise_tilt_[f],
+                                    kTiltQuantile * noise_tilt_[f]);
+      cos_normal_tolerance_[f] = angle < 0.5 * M_PI ? std::cos(angle) : 0.0;
+    }
+  }
+
   // Polled inside the long loops below (cheap: an atomic load); a loop that
   // sees it stops early and Run() returns the cancellation status at its
   // next check.
@@ -306,18 +340,23 @@ class Refiner {
     return distances;
   }
 
+  // The largest vertex distance of face f from a primitive.
+  double VertexDistance(int32_t f, const PrimitiveFit& fit) const {
+    double worst = 0;
+    for (int32_t v : mesh_.faces[f]) {
+      worst = std::max(worst, PrimitiveDistance(fit, mesh_.positions[v]));
+    }
+    return worst;
+  }
+
   // Residual of face f against a primitive, in tolerances: the largest
   // vertex distance / tolerance; infinite when the face's normal disagrees
   // with the surface's.
   double Residual(int32_t f, const PrimitiveFit& fit) const {
     const Vec3 surface_normal = PrimitiveNormal(fit, centroid_[f]);
     const double cosine = std::abs(surface_normal.dot(normal_[f]));
-    if (cosine < cos_normal_tolerance_) return kInfinity;
-    double worst = 0;
-    for (int32_t v : mesh_.faces[f]) {
-      worst = std::max(worst, PrimitiveDistance(fit, mesh_.positions[v]));
-    }
-    return worst / tolerance_;
+    if (cosine < cos_normal_tolerance_[f]) return kInfinity;
+    return VertexDistance(f, fit) / tolerance_;
   }
   bool Fits(int32_t f, const PrimitiveFit& fit) const { return Residual(f, fit) <= 1.0; }
 
@@ -406,8 +445,10 @@ class Refiner {
   // Fits the types of levels min_level..max_level, a level at a time, and
   // returns the first accepted fit: richer (and slower) types are only
   // tried when the simpler ones fail.
-  std::optional<PrimitiveFit> FitAndChoose(const std::vector<int32_t>& faces, int min_level,
-                                           int max_level) const {
+  // With `also`, only fits for which also(fit) holds are chosen.
+  std::optional<PrimitiveFit> FitAndChoose(
+      const std::vector<int32_t>& faces, int min_level, int max_level,
+      const std::function<bool(const PrimitiveFit&)>& also = nullptr) const {
     if (static_cast<int32_t>(faces.size()) < kMinFacesToFit) return std::nullopt;
     const FitSample sample = Sample(faces);
     for (int level = min_level; level <= max_level; ++level) {
@@ -418,9 +459,11 @@ class Refiner {
       for (PrimitiveType type : kAllTypes) {
         if (Level(type) == level) types.push_back(type);
       }
-      if (std::optional<PrimitiveFit> chosen = ChooseFit(faces, FitEach(sample, types))) {
-        return chosen;
-      }
+      std::vector<PrimitiveFit> fits = FitEach(sample, types);
+      if (also) fits.erase(std::remove_if(fits.begin(), fits.end(),
+                                          [&](const PrimitiveFit& fit) { return !also(fit); }),
+                           fits.end());
+      if (std::optional<PrimitiveFit> chosen = ChooseFit(faces, fits)) return chosen;
     }
     return std::nullopt;
   }
@@ -556,10 +599,27 @@ class Refiner {
             std::vector<int32_t> both = fa;
             both.insert(both.end(), fb.begin(), fb.end());
             std::sort(both.begin(), both.end());
-            std::optional<PrimitiveFit> both_fit = FitAndChoose(both, 0, max_level);
             // Each side must fit the union's primitive on its own, or a
             // large region would swallow a small one of another shape.
-            if (both_fit && MostlyFits(fa, *both_fit) && MostlyFits(fb, *both_fit)) {
+            // Where one side is a few faces of a clean mesh and the other
+            // is well sampled, the simplest type that holds both: a
+            // simpler one may hold the union but not the few faces (a
+            // chamfer's cone band, one triangle across, fits the sphere
+            // through its rims but for the faces with a vertex inside the
+            // band, which fit bits of cylinders).
+            // Otherwise only the simplest type that holds the union is
+            // tried: two real surfaces fit some richer type together (the
+            // few-face fillets and corners of a coarse part: rounded_block
+            // at 800 faces went from 0.89 to 0.78 type accuracy), and on a
+            // noisy mesh richer types fit the noise.
+            auto both_sides = [&](const PrimitiveFit& fit) {
+              return MostlyFits(fa, fit) && MostlyFits(fb, fit);
+            };
+            if (clean_ && std::min(fa.size(), fb.size()) < static_cast<size_t>(kMaxIslandFaces) &&
+                std::max(fa.size(), fb.size()) >= kSeedDiscFaces * 2) {
+              test->second = FitAndChoose(both, 0, max_level, both_sides);
+            } else if (std::optional<PrimitiveFit> both_fit = FitAndChoose(both, 0, max_level);
+                       both_fit && both_sides(*both_fit)) {
               test->second = std::move(both_fit);
             }
           }
@@ -602,7 +662,7 @@ class Refiner {
         if (arc < 0) continue;
         const int32_t g = graph_.Neighbour(f, k);
         if (g < f || !std::binary_search(faces.begin(), faces.end(), g)) continue;
-        if (std::abs(SignedDihedralAngle(mesh_, graph_, arc)) >= options_.sharp_angle) return false;
+        if (std::abs(SignedDihedralAngle(mesh_, graph_, arc)) >= SharpAngle(f, g)) return false;
       }
     }
     const double top = std::max({class_area[1], class_area[2], class_area[3]});
@@ -610,22 +670,50 @@ class Refiner {
   }
 
   // Whether regions a and b meet without a sharp edge (mean dihedral angle
-  // along their shared boundary below sharp_angle): only then can one
-  // primitive hold both, so only then is a union fit worth its cost.
+  // along their shared boundary below sharp_angle, or below twice what the
+  // noise alone gives on a noisy mesh): only then can one primitive hold
+  // both, so only then is a union fit worth its cost.
   bool SmoothJoin(int32_t a, int32_t b) const {
-    double angle = 0, length = 0;
+    double angle = 0, noise = 0, length = 0;
     for (int32_t f : regions_[a].faces) {
       if (face_region_[f] != a) continue;
       for (int k = 0; k < 3; ++k) {
         const int32_t arc = graph_.face_arcs[f][k];
-        if (arc < 0 || face_region_[graph_.Neighbour(f, k)] != b) continue;
+        const int32_t g = graph_.Neighbour(f, k);
+        if (arc < 0 || face_region_[g] != b) continue;
         const FaceGraph::Arc& e = graph_.arcs[arc];
         const double l = (mesh_.positions[e.v1] - mesh_.positions[e.v0]).norm();
         angle += l * std::abs(SignedDihedralAngle(mesh_, graph_, arc));
+        // The mean |dihedral| of two faces tilted at random: 0.886 x the
+        // rms of the tilt difference.
+        noise += l * 0.886 * std::hypot(noise_tilt_[f], noise_tilt_[g]);
         length += l;
       }
     }
-    return length > 0 && angle / length < options_.sharp_angle;
+    return length > 0 && angle < std::max(options_.sharp_angle * length, 2.0 * noise);
+  }
+
+  // The rms angle by which noise of sigma noise_ along the normal tilts
+  // face f's normal: the tilt is sum_i d_i grad(lambda_i) for vertex
+  // offsets d_i, so its rms is noise_ x sqrt(sum_i 1 / h_i^2) over the
+  // face's heights h_i = 2 area / (opposite edge): 2 noise_ / edge on an
+  // equilateral face, far more on a sliver. Infinite on a degenerate face.
+  double NoiseTilt(int32_t f) const {
+    if (!(noise_ > 0)) return 0;
+    const auto& t = mesh_.faces[f];
+    double sum_sq = 0;
+    for (int k = 0; k < 3; ++k) {
+      sum_sq += (mesh_.positions[t[(k + 1) % 3]] - mesh_.positions[t[k]]).squaredNorm();
+    }
+    const double twice_area = 2 * area_[f];
+    if (!(twice_area > 0)) return kInfinity;
+    return noise_ * std::sqrt(sum_sq) / twice_area;
+  }
+
+  // The dihedral angle beyond which the arc between faces f and g is sharp.
+  double SharpAngle(int32_t f, int32_t g) const {
+    return std::max(options_.sharp_angle,
+                    kSharpTiltQuantile * std::hypot(noise_tilt_[f], noise_tilt_[g]));
   }
 
   // Faces a fitted region's primitive does not fit become unassigned.
@@ -1032,7 +1120,7 @@ class Refiner {
         auto it = index.find(g);
         if (it == index.end()) continue;
         const bool joined =
-            depth == 0   ? std::abs(SignedDihedralAngle(mesh_, graph_, a)) < options_.sharp_angle
+            depth == 0   ? std::abs(SignedDihedralAngle(mesh_, graph_, a)) < SharpAngle(f, g)
             : depth == 1 ? face_class_[f] == face_class_[g]
                          : true;
         if (joined) sets.Union(static_cast<int32_t>(i), it->second);
@@ -1094,8 +1182,112 @@ class Refiner {
     return added;
   }
 
+  // A region whose faces the primitives of its larger neighbours already
+  // fit is no surface of its own: on a noisy mesh, a cylinder of a larger
+  // radius that fitted the tangent zone between a plane and its fillet, or
+  // a large sphere grown over a bump of a plane. Regions are visited from
+  // the smallest; one is dissolved when faces covering inlier_fraction of
+  // its area each fit the primitive of some larger adjacent region; its
+  // faces then go to those neighbours. A CAD face is never within the
+  // tolerance of its neighbours' surfaces but along a sliver.
+  void DissolveRedundantRegions() {
+    std::vector<std::vector<int32_t>> neighbours(regions_.size());
+    for (const auto& [length, a, b] : Adjacency()) {
+      neighbours[a].push_back(b);
+      neighbours[b].push_back(a);
+    }
+    std::vector<int32_t> order;
+    for (size_t r = 0; r < regions_.size(); ++r) {
+      if (regions_[r].alive && !FacesOf(static_cast<int32_t>(r)).empty()) {
+        order.push_back(static_cast<int32_t>(r));
+      }
+    }
+    std::sort(order.begin(), order.end(), [&](int32_t x, int32_t y) {
+      const size_t nx = regions_[x].faces.size(), ny = regions_[y].faces.size();
+      return nx != ny ? nx < ny : x < y;
+    });
+    for (int32_t r : order) {
+      if (Cancelled()) return;
+      const std::vector<int32_t>& faces = FacesOf(r);
+      if (faces.empty() || faces.size() > kMaxDissolveFaces) continue;
+      std::vector<int32_t> larger;
+      for (int32_t s : neighbours[r]) {
+        if (regions_[s].alive && regions_[s].fit && FacesOf(s).size() > faces.size()) {
+          larger.push_back(s);
+        }
+      }
+      if (larger.empty()) continue;
+      std::sort(larger.begin(), larger.end());
+      larger.erase(std::unique(larger.begin(), larger.end()), larger.end());
+      double total = 0, explained = 0;
+      for (int32_t f : faces) {
+        total += area_[f];
+        for (int32_t s : larger) {
+          if (Fits(f, *regions_[s].fit)) {
+            explained += area_[f];
+            break;
+          }
+        }
+      }
+      if (!(total > 0) || explained < options_.inlier_fraction * total) continue;
+      // The faces go to the neighbours best-fit-first, growing from the
+      // region's boundary, so that each neighbour's share stays connected
+      // to it (a face-by-face choice scattered bits across the tangent
+      // zone). Faces that fit no neighbour come last, ranked by distance.
+      const std::vector<int32_t> moving = faces;
+      for (int32_t f : moving) Assign(f, kUnassigned);
+      auto rank = [&](int32_t f, int32_t s) {
+        const double residual = Residual(f, *regions_[s].fit);
+        return residual <= 1.0 ? residual : 1.0 + VertexDistance(f, *regions_[s].fit) / tolerance_;
+      };
+      using Entry = std::tuple<double, int32_t, int32_t>;  // rank, face, region
+      std::priority_queue<Entry, std::vector<Entry>, std::greater<Entry>> queue;
+      for (int32_t f : moving) {
+        for (int k = 0; k < 3; ++k) {
+          const int32_t g = graph_.Neighbour(f, k);
+          if (g < 0) continue;
+          const int32_t s = face_region_[g];
+          if (s >= 0 && std::binary_search(larger.begin(), larger.end(), s)) {
+            queue.emplace(rank(f, s), f, s);
+          }
+        }
+      }
+      while (!queue.empty()) {
+        const auto [unused, f, s] = queue.top();
+        queue.pop();
+        if (face_region_[f] != kUnassigned) continue;
+        Assign(f, s);
+        regions_[s].faces.push_back(f);
+        for (int k = 0; k < 3; ++k) {
+          const int32_t g = graph_.Neighbour(f, k);
+          if (g >= 0 && face_region_[g] == kUnassigned) queue.emplace(rank(g, s), g, s);
+        }
+      }
+      // A face cut off from every larger neighbour (none in a connected
+      // region) would stay here.
+      for (int32_t f : moving) {
+        if (face_region_[f] == kUnassigned) Assign(f, r);
+      }
+      std::vector<int32_t>& left = FacesOf(r);
+      left.erase(std::remove_if(left.begin(), left.end(),
+                                [&](int32_t f) { return face_region_[f] != r; }),
+                 left.end());
+      if (!left.empty()) continue;
+      regions_[r].alive = false;
+      // Its neighbours now meet each other.
+      for (int32_t s : larger) {
+        for (int32_t t : neighbours[r]) {
+          if (t != s) neighbours[s].push_back(t);
+        }
+      }
+    }
+  }
+
   // Regions of fewer than min_region_faces faces join the neighbour they
-  // share most boundary with.
+  // share most boundary with; so do fitted ones of under kMaxIslandFaces
+  // on a noisy mesh (any few faces fit a plane within the noise: the dense
+  // noisy roundbox kept hundreds of such bits between the pieces of its
+  // fillets, which then never met to merge).
   void AbsorbSmallRegions() {
     for (int pass = 0; pass < 3; ++pass) {
       bool changed = false;
@@ -1126,7 +1318,8 @@ class Refiner {
         // the tolerance (no CAD face sits inside another tangentially).
         const bool island = n < kMaxIslandFaces && neighbours[r] == 1 &&
                             SmoothJoin(static_cast<int32_t>(r), best[r]);
-        if (regions_[r].fit && !island) continue;
+        const bool noise_bit = !clean_ && n < kMaxIslandFaces;
+        if (regions_[r].fit && !island && !noise_bit) continue;
         if (!regions_[r].fit && n >= options_.min_region_faces && !island) continue;
         Absorb(best[r], static_cast<int32_t>(r));
         changed = true;
@@ -1235,7 +1428,9 @@ class Refiner {
   using UnionKey = std::tuple<int32_t, int64_t, int32_t, int64_t, int>;
   absl::flat_hash_map<UnionKey, std::optional<PrimitiveFit>> union_tests_;
   double diameter_ = 1, mean_edge_ = 1;
-  double noise_ = 0, tolerance_ = 0, normal_tolerance_ = 0, cos_normal_tolerance_ = 1;
+  double noise_ = 0, tolerance_ = 0;
+  std::vector<double> noise_tilt_;             // NoiseTilt per face
+  std::vector<double> cos_normal_tolerance_;   // per face
   bool clean_ = true;  // noise too small to make sharp edges (kCleanNoisePerEdge)
   std::vector<int32_t> face_region_;
   std::vector<Region> regions_;

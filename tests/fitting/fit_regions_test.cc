@@ -12,11 +12,15 @@
 //   some curved primitive within the tolerance: it must come out as one
 //   free-form region, not a mosaic of primitives;
 // - a raw CAD tessellation of a box, two triangles per face, one region to
-//   start with: six planes.
+//   start with: six planes;
+// - a scan of a rounded box with noise at a fifth of the edge length,
+//   started from small blocks: each plane and fillet one region, few
+//   regions in all.
 #include "refinement/fit_regions.h"
 
 #include <cmath>
 #include <map>
+#include <random>
 #include <set>
 
 #include <gtest/gtest.h>
@@ -68,6 +72,32 @@ Boss MakeBoss(int segments) {
     }
   }
   return boss;
+}
+
+// The refined region holding most of a true patch's faces.
+struct PatchCover {
+  int32_t region = -1;      // the region holding most of the patch
+  int faces_in_region = 0;  // the patch's faces in it
+  int patch_faces = 0;
+  size_t regions = 0;       // regions the patch's faces are spread over
+};
+PatchCover LargestRegionOf(const std::vector<int32_t>& face_patch, const FitRegions& refined,
+                           int32_t patch) {
+  std::map<int32_t, int> regions;  // region -> faces of this patch
+  PatchCover cover;
+  for (size_t f = 0; f < face_patch.size(); ++f) {
+    if (face_patch[f] != patch) continue;
+    ++cover.patch_faces;
+    regions[refined.face_region[f]]++;
+  }
+  for (const auto& [region, faces] : regions) {
+    if (faces > cover.faces_in_region) {
+      cover.region = region;
+      cover.faces_in_region = faces;
+    }
+  }
+  cover.regions = regions.size();
+  return cover;
 }
 
 TEST(RefineRegionsByFitting, SplitsSmoothPiecesOfOneClassByFitting) {
@@ -131,20 +161,12 @@ TEST(RefineRegionsByFitting, FindsEachFilletAndCornerOfANetwork) {
   ASSERT_TRUE(refined.ok()) << refined.status();
 
   for (int32_t patch = 6; patch < 26; ++patch) {
-    std::map<int32_t, int> regions;  // region -> faces of this patch
-    int patch_faces = 0;
-    for (size_t f = 0; f < num_faces; ++f) {
-      if (box.face_patch[f] != patch) continue;
-      ++patch_faces;
-      regions[refined->face_region[f]]++;
-    }
-    auto largest = std::max_element(regions.begin(), regions.end(),
-                                     [](const auto& a, const auto& b) { return a.second < b.second; });
-    const FittedRegion& region = refined->regions[largest->first];
+    const PatchCover cover = LargestRegionOf(box.face_patch, *refined, patch);
+    const FittedRegion& region = refined->regions[cover.region];
     ASSERT_TRUE(region.fit.has_value()) << "patch " << patch << " stayed free-form";
     EXPECT_EQ(region.fit->type, patch < 18 ? PrimitiveType::kCylinder : PrimitiveType::kSphere)
         << "patch " << patch;
-    EXPECT_GE(largest->second, 0.9 * patch_faces) << "patch " << patch;
+    EXPECT_GE(cover.faces_in_region, 0.9 * cover.patch_faces) << "patch " << patch;
     if (patch < 18) {
       EXPECT_NEAR(std::get<CylinderParams>(region.fit->params).radius, 3, 1e-3) << "patch " << patch;
     }
@@ -220,6 +242,53 @@ TEST(RefineRegionsByFitting, FindsThePlanesOfARawTessellationOfTwoTrianglesEach)
     ASSERT_EQ(region.faces.size(), 2u);
     EXPECT_EQ(box.face_patch[region.faces[0]], box.face_patch[region.faces[1]]);
   }
+}
+
+// A dense scan: noise of sigma = a fifth of the edge length along each axis.
+// Face normals then scatter by ~25 degrees (more on thin faces), single
+// dihedral angles pass any fixed sharp-edge threshold, and blocks of a
+// fillet fit planes within the tolerance. Started from blocks of about 50
+// faces, as a fine mesh's superfacets, each plane and each fillet must come
+// out as one region of its type, with few fragments in all. (Within 3 sigma
+// a plane and its fillet are alike over two faces from their tangent line,
+// a quarter of a plane's faces here: those may go either way.)
+TEST(RefineRegionsByFitting, FindsThePlanesAndFilletsOfANoisyScan) {
+  RoundedBoxSpec spec;
+  spec.size = Eigen::Vector3d(40, 30, 20);
+  spec.radius = 4;
+  spec.edge_length = 1;
+  LabelledMesh box = MakeRoundedBox(spec);
+  std::mt19937 rng(7);
+  std::normal_distribution<double> noise(0.0, 0.2);
+  for (Eigen::Vector3d& p : box.mesh.positions) p += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+  const FaceGraph graph = BuildFaceGraph(box.mesh);
+  const size_t num_faces = box.mesh.faces.size();
+  std::vector<int32_t> initial(num_faces);
+  std::vector<InitialClass> classes(num_faces);
+  std::map<std::array<int, 3>, int32_t> block_of_cell;
+  for (size_t f = 0; f < num_faces; ++f) {
+    const Eigen::Vector3d c = FaceCentroid(box.mesh, static_cast<int32_t>(f)) / 5.0;
+    const std::array<int, 3> cell = {static_cast<int>(std::floor(c.x())),
+                                     static_cast<int>(std::floor(c.y())),
+                                     static_cast<int>(std::floor(c.z()))};
+    auto [it, inserted] = block_of_cell.emplace(cell, static_cast<int32_t>(block_of_cell.size()));
+    initial[f] = it->second;
+    classes[f] = box.face_patch[f] < 6 ? InitialClass::kQuadric : InitialClass::kBlend;
+  }
+  absl::StatusOr<FitRegions> refined =
+      RefineRegionsByFitting(box.mesh, graph, initial, classes, FitRegionOptions{}, {});
+  ASSERT_TRUE(refined.ok()) << refined.status();
+
+  for (int32_t patch = 0; patch < 18; ++patch) {
+    const PatchCover cover = LargestRegionOf(box.face_patch, *refined, patch);
+    const FittedRegion& region = refined->regions[cover.region];
+    ASSERT_TRUE(region.fit.has_value()) << "patch " << patch << " stayed free-form";
+    EXPECT_EQ(region.fit->type, patch < 6 ? PrimitiveType::kPlane : PrimitiveType::kCylinder)
+        << "patch " << patch;
+    EXPECT_GE(cover.faces_in_region, 0.7 * cover.patch_faces)
+        << "patch " << patch << ": " << cover.regions << " regions";
+  }
+  EXPECT_LE(refined->regions.size(), 40u) << "26 surfaces";
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include "mesh/face_graph.h"
 #include "mesh/part_scale.h"
 #include "shapes/shapes.h"
 
@@ -14,7 +15,8 @@ namespace blendseg {
 namespace {
 
 double Estimate(const Mesh& mesh) {
-  absl::StatusOr<double> sigma = EstimateNoiseSigma(mesh, RunContext{}, Stage::kPatches);
+  absl::StatusOr<double> sigma =
+      EstimateNoiseSigma(mesh, BuildFaceGraph(mesh), RunContext{}, Stage::kPatches);
   EXPECT_TRUE(sigma.ok()) << sigma.status();
   return sigma.value_or(-1);
 }
@@ -55,6 +57,23 @@ TEST(NoiseTest, RawTessellationOfABoxHasNoNoise) {
     const Mesh box = MakeRoundedBox(spec).mesh;
     EXPECT_LT(Estimate(box), 1e-9 * PartDiameter(box)) << box.faces.size() << " faces";
   }
+}
+
+// A coarse sharp box far from the origin of a larger part: its two-rings
+// stay under a tenth of the diameter, but each reaches over an edge (5 mm
+// grid on a 20 mm box). The quadric estimate alone read 2.1 (0.4 of
+// the edge), and the refinement then took the box for one noisy surface.
+TEST(NoiseTest, CoarseSharpBoxInALargePartHasNoNoise) {
+  RoundedBoxSpec spec;
+  spec.size = {20, 20, 20};
+  spec.radius = 0;
+  spec.edge_length = 5;
+  Mesh box = MakeRoundedBox(spec).mesh;
+  Mesh part = box;  // and a copy 200 mm away
+  const int32_t offset = static_cast<int32_t>(part.positions.size());
+  for (const Eigen::Vector3d& p : box.positions) part.positions.push_back(p + Eigen::Vector3d(200, 0, 0));
+  for (const Triangle& t : box.faces) part.faces.push_back({t[0] + offset, t[1] + offset, t[2] + offset});
+  EXPECT_LT(Estimate(part), 1e-9 * PartDiameter(part));
 }
 
 }  // namespace
