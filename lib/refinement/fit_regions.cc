@@ -1374,6 +1374,20 @@ class Refiner {
                                          InlierAreaFraction(region.faces, *fit)
                        ? refit[0]
                        : *fit;
+      // What is left of a region may be flat: the two triangles of a raw
+      // tessellation's planar face, cut off from the curved surface its
+      // superfacet was fitted with (a cylinder of radius 2000 that, next
+      // to two fillets, then passed for a blend). On a clean mesh the
+      // simplest type that fits is taken, as everywhere else; on a noisy
+      // one a plane fits any small curved piece within the noise.
+      if (clean_ && region.fit->type != PrimitiveType::kPlane) {
+        const FitSample small_sample = sample.points.empty() ? Sample(region.faces) : FitSample();
+        if (std::optional<PrimitiveFit> plane = ChooseFit(
+                region.faces,
+                FitEach(sample.points.empty() ? small_sample : sample, {PrimitiveType::kPlane}))) {
+          region.fit = *plane;
+        }
+      }
       // A narrow torus strip is within tolerance of a sphere (small tube
       // radius) or a cylinder (large ring radius), and the simpler type won
       // above. Where the torus is clearly better (a third of the rms, and

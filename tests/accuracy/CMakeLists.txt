@@ -30,6 +30,19 @@ set_tests_properties(accuracy_gt PROPERTIES
   TIMEOUT 900
   RUN_SERIAL TRUE)
 
+# Raw-CAD-style tessellations (issue 3 item 7): the 20 stand-ins of
+# make_cad_style.sh through the client and server, with cad_thresholds.json.
+add_test(NAME accuracy_cad
+  COMMAND ${BLENDSEG_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/run_cad_accuracy.py
+          --build ${CMAKE_BINARY_DIR}
+          --shared ${BLENDSEG_SHARED_DIR}
+          --out ${CMAKE_CURRENT_BINARY_DIR}/cad_out)
+set_tests_properties(accuracy_cad PROPERTIES
+  LABELS accuracy
+  SKIP_RETURN_CODE 77
+  TIMEOUT 600
+  RUN_SERIAL TRUE)
+
 # The harness's own checks (GT transform self-check); needs only the GT data.
 add_test(NAME accuracy_harness_self_test
   COMMAND ${BLENDSEG_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/run_accuracy.py --self-test
