@@ -28,8 +28,8 @@ constexpr int kMinRingPoints = 10;
 // every face then fitted one sphere). Scans are dense: their rings span a
 // few edge lengths.
 constexpr double kMaxRingExtent = 0.1;
-// Lower quartile of |z| for z standard normal.
-constexpr double kQuartileOfAbsNormal = 0.3186;
+// Tenth percentile of |z| for z standard normal.
+constexpr double kTenthOfAbsNormal = 0.1257;
 // The arc estimate replaces the quadric one below this share of it.
 constexpr double kArcOverrides = 0.5;
 
@@ -37,13 +37,14 @@ constexpr double kArcOverrides = 0.5;
 // one face lies from the plane of the other, divided by its standard
 // deviation under unit noise (sqrt(1 + sum of squared barycentric
 // coordinates of its projection), as the plane itself moves with its
-// vertices' noise); the lower quartile, turned into sigma. On any exact
-// tessellation a good share of the arcs join coplanar faces (the two
-// triangles of a quad on a plane or a cylinder strip), which read 0
-// however coarse the mesh; the quadric estimate reads a coarse part's
-// shape as noise (two sharp boxes at 5 mm spacing: their two-rings all
-// reach over an edge).
-double ArcNoiseQuartile(const Mesh& mesh, const FaceGraph& graph) {
+// vertices' noise); the lowest tenth, turned into sigma. On an exact
+// tessellation some arcs join coplanar faces (the two triangles of a quad
+// on a plane or a cylinder strip), which read 0 however coarse the mesh;
+// the quadric estimate reads a coarse part's shape as noise (two sharp
+// boxes at 5 mm spacing: their two-rings all reach over an edge). The
+// tenth, not the quartile: a raw 874-face elbow pipe has too few such arcs
+// (its torus strips none) and read 0.13 mm at the quartile, 0 at the tenth.
+double ArcNoiseTenth(const Mesh& mesh, const FaceGraph& graph) {
   std::vector<double> scaled;
   scaled.reserve(graph.arcs.size());
   for (const FaceGraph::Arc& e : graph.arcs) {
@@ -69,9 +70,9 @@ double ArcNoiseQuartile(const Mesh& mesh, const FaceGraph& graph) {
     scaled.push_back(std::abs(height) / spread);
   }
   if (scaled.empty()) return -1;
-  const size_t quartile = scaled.size() / 4;
-  std::nth_element(scaled.begin(), scaled.begin() + quartile, scaled.end());
-  return scaled[quartile] / kQuartileOfAbsNormal;
+  const size_t tenth = scaled.size() / 10;
+  std::nth_element(scaled.begin(), scaled.begin() + tenth, scaled.end());
+  return scaled[tenth] / kTenthOfAbsNormal;
 }
 
 }  // namespace
@@ -184,7 +185,7 @@ absl::StatusOr<double> EstimateNoiseSigma(const Mesh& mesh, const FaceGraph& gra
   std::nth_element(valid.begin(), valid.begin() + quartile, valid.end());
   const double quadric = valid[quartile] / kQuartileOfUnitRms;
   BLENDSEG_RETURN_IF_ERROR(context.Check(stage));
-  const double arc = ArcNoiseQuartile(mesh, graph);
+  const double arc = ArcNoiseTenth(mesh, graph);
   // On a dense scan both read the noise, the arc estimate 10-20 % low (the
   // quadric's is the one calibrated: 0.067 against a true 0.064, the arcs'
   // 0.053). Only an arc estimate under half the quadric's means that the
