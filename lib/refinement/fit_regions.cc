@@ -588,11 +588,17 @@ class Refiner {
           union_fit = regions_[small].fit;
           merge = true;
         } else if (fa.size() + fb.size() <= kMaxUnionFaces) {
-          // The union may need the richer of the two types, or (noisy
-          // fragments of one curved surface, each taken for a plane) one
-          // level more when both are small.
+          // The union may need the richer of the two types, or (fragments
+          // of one curved surface, each taken for a plane) one level more
+          // when both are small. On a noisy mesh only planes get the extra
+          // level: a cone or a torus holds a plane or a corner sphere with
+          // the ends of its fillets within the noise (the roundbox with
+          // noise at 0.002 of its diagonal had a cone at each corner;
+          // blend_iou 0.31 -> 0.42).
           int max_level = std::max(Level(ra.fit->type), Level(rb.fit->type));
-          if (fa.size() + fb.size() <= 2000) max_level = std::min(3, max_level + 1);
+          if (fa.size() + fb.size() <= 2000 && (clean_ || max_level == 0)) {
+            max_level = std::min(3, max_level + 1);
+          }
           auto [test, untested] =
               union_tests_.try_emplace(UnionKey{a, ra.version, b, rb.version, max_level});
           if (untested && SmoothJoin(a, b)) {

@@ -13,9 +13,8 @@
 //   free-form region, not a mosaic of primitives;
 // - a raw CAD tessellation of a box, two triangles per face, one region to
 //   start with: six planes;
-// - a scan of a rounded box with noise at a fifth of the edge length,
-//   started from small blocks: each plane and fillet one region, few
-//   regions in all.
+// - scans of a rounded box with noise, started from small blocks: each
+//   plane and fillet one region, few regions in all, no cones.
 #include "refinement/fit_regions.h"
 
 #include <cmath>
@@ -244,30 +243,30 @@ TEST(RefineRegionsByFitting, FindsThePlanesOfARawTessellationOfTwoTrianglesEach)
   }
 }
 
-// A dense scan: noise of sigma = a fifth of the edge length along each axis.
-// Face normals then scatter by ~25 degrees (more on thin faces), single
-// dihedral angles pass any fixed sharp-edge threshold, and blocks of a
-// fillet fit planes within the tolerance. Started from blocks of about 50
-// faces, as a fine mesh's superfacets, each plane and each fillet must come
-// out as one region of its type, with few fragments in all. (Within 3 sigma
-// a plane and its fillet are alike over two faces from their tangent line,
-// a quarter of a plane's faces here: those may go either way.)
-TEST(RefineRegionsByFitting, FindsThePlanesAndFilletsOfANoisyScan) {
+// A scan of a 40 x 30 x 20 rounded box (fillet radius `radius`, grid
+// `edge`) with noise of `sigma` along each axis, started from 5 mm
+// blocks, as a fine mesh's superfacets. Each plane and each fillet
+// must come out as one region of its type, with few fragments in all, and
+// no cone or torus. (Within 3 sigma a plane and its fillet are alike over
+// a couple of faces from their tangent line, up to a quarter of a plane's
+// faces here: those may go either way.)
+void ExpectNoisyBoxFound(double radius, double edge, double sigma) {
   RoundedBoxSpec spec;
   spec.size = Eigen::Vector3d(40, 30, 20);
-  spec.radius = 4;
-  spec.edge_length = 1;
+  spec.radius = radius;
+  spec.edge_length = edge;
   LabelledMesh box = MakeRoundedBox(spec);
   std::mt19937 rng(7);
-  std::normal_distribution<double> noise(0.0, 0.2);
+  std::normal_distribution<double> noise(0.0, sigma);
   for (Eigen::Vector3d& p : box.mesh.positions) p += Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
   const FaceGraph graph = BuildFaceGraph(box.mesh);
   const size_t num_faces = box.mesh.faces.size();
   std::vector<int32_t> initial(num_faces);
   std::vector<InitialClass> classes(num_faces);
   std::map<std::array<int, 3>, int32_t> block_of_cell;
+  const double block = 5.0;  // 50 faces on a plane at edge 1, 22 at 1.5
   for (size_t f = 0; f < num_faces; ++f) {
-    const Eigen::Vector3d c = FaceCentroid(box.mesh, static_cast<int32_t>(f)) / 5.0;
+    const Eigen::Vector3d c = FaceCentroid(box.mesh, static_cast<int32_t>(f)) / block;
     const std::array<int, 3> cell = {static_cast<int>(std::floor(c.x())),
                                      static_cast<int>(std::floor(c.y())),
                                      static_cast<int>(std::floor(c.z()))};
@@ -289,6 +288,27 @@ TEST(RefineRegionsByFitting, FindsThePlanesAndFilletsOfANoisyScan) {
         << "patch " << patch << ": " << cover.regions << " regions";
   }
   EXPECT_LE(refined->regions.size(), 40u) << "26 surfaces";
+  int richer = 0;
+  for (const FittedRegion& region : refined->regions) {
+    richer += region.fit && (region.fit->type == PrimitiveType::kCone ||
+                             region.fit->type == PrimitiveType::kTorus);
+  }
+  EXPECT_EQ(richer, 0) << "cones or tori";
+}
+
+// Noise at a fifth of the edge length: face normals scatter by ~25 degrees
+// (more on thin faces), single dihedral angles pass any fixed sharp-edge
+// threshold, and blocks of a fillet fit planes within the tolerance.
+TEST(RefineRegionsByFitting, FindsThePlanesAndFilletsOfANoisyScan) {
+  ExpectNoisyBoxFound(/*radius=*/4, /*edge=*/1, /*sigma=*/0.2);
+}
+
+// Noise at 5 % of the fillet radius on a coarser grid: a cone about a
+// corner's diagonal holds the corner and the ends of its three fillets
+// within the noise, and so did the union of a corner's sphere with a
+// fillet piece when unions got a richer type than either side.
+TEST(RefineRegionsByFitting, KeepsTheCornersOfANoisyScanSpheres) {
+  ExpectNoisyBoxFound(/*radius=*/3, /*edge=*/1.5, /*sigma=*/0.15);
 }
 
 }  // namespace
