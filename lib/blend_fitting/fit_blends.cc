@@ -442,18 +442,28 @@ absl::Status MergeBlendPieces(const Mesh& mesh, const FaceGraph& graph,
   for (size_t f = 0; f < face_patch->size(); ++f) {
     patch_faces[(*face_patch)[f]].push_back(static_cast<int32_t>(f));
   }
-  std::vector<char> is_blend(count, 0), credible(count, 0);
+  // Free-form pieces take part too: on a coarse tessellation a variable
+  // fillet, a few triangles across, fits no primitive in pieces that do not
+  // join two surfaces tangentially each, and so are not called blends. A
+  // free-form piece joins a group that holds a blend, never another
+  // free-form piece alone.
+  std::vector<char> is_blend(count, 0), credible(count, 0), is_freeform(count, 0);
   for (int32_t p = 0; p < count; ++p) {
+    is_freeform[p] = (*patches)[p].patch_class == PatchClass::kFreeform;
     const auto* blend = std::get_if<BlendParams>(&(*patches)[p].params);
     if ((*patches)[p].patch_class != PatchClass::kBlend || blend == nullptr) continue;
     is_blend[p] = 1;
     credible[p] = IsCredibleAnalyticBlend(mesh, patch_faces[p], *blend);
   }
-  // Shared boundary length between pairs of blend patches.
+  // Shared boundary length between pairs of blend patches, and of a blend
+  // and a free-form patch.
   absl::flat_hash_map<std::pair<int32_t, int32_t>, double> shared;
   for (const FaceGraph::Arc& arc : graph.arcs) {
     const int32_t a = (*face_patch)[arc.f], b = (*face_patch)[arc.g];
-    if (a == b || !is_blend[a] || !is_blend[b] || (credible[a] && credible[b])) continue;
+    if (a == b || !(is_blend[a] || is_freeform[a]) || !(is_blend[b] || is_freeform[b]) ||
+        (!is_blend[a] && !is_blend[b]) || (credible[a] && credible[b])) {
+      continue;
+    }
     shared[{std::min(a, b), std::max(a, b)}] +=
         (mesh.positions[arc.v1] - mesh.positions[arc.v0]).norm();
   }
@@ -464,8 +474,11 @@ absl::Status MergeBlendPieces(const Mesh& mesh, const FaceGraph& graph,
 
   UnionFind groups(count);
   std::vector<std::vector<int32_t>> group_faces = patch_faces;
-  std::vector<char> group_has_piece(count);
-  for (int32_t p = 0; p < count; ++p) group_has_piece[p] = is_blend[p] && !credible[p];
+  std::vector<char> group_has_piece(count), group_has_blend(count);
+  for (int32_t p = 0; p < count; ++p) {
+    group_has_piece[p] = (is_blend[p] && !credible[p]) || is_freeform[p];
+    group_has_blend[p] = is_blend[p];
+  }
   // Each group's trajectory: the union's start is the two trajectories
   // joined, which holds where one offset radius for the whole union would
   // not (a radius running from 3 to 9 scatters the offsets of the thin end).
@@ -473,10 +486,10 @@ absl::Status MergeBlendPieces(const Mesh& mesh, const FaceGraph& graph,
   std::vector<double> group_radius(count, 0);
   auto chain_of = [&](int32_t g) -> absl::StatusOr<std::optional<BallChain>> {
     if (group_chain[g]) return group_chain[g];
-    const auto& blend = std::get<BlendParams>((*patches)[g].params);
-    if (credible[g] && blend.trajectory.size() >= 2) {
-      group_chain[g] = BallChain{blend.trajectory, blend.trajectory_closed};
-      group_radius[g] = blend.radius;
+    const auto* blend = std::get_if<BlendParams>(&(*patches)[g].params);
+    if (blend != nullptr && credible[g] && blend->trajectory.size() >= 2) {
+      group_chain[g] = BallChain{blend->trajectory, blend->trajectory_closed};
+      group_radius[g] = blend->radius;
       return group_chain[g];
     }
     BLENDSEG_ASSIGN_OR_RETURN(std::optional<RollingBallFit> fit,
@@ -496,7 +509,10 @@ absl::Status MergeBlendPieces(const Mesh& mesh, const FaceGraph& graph,
     for (const auto& [negative_length, a, b] : pairs) {
       BLENDSEG_RETURN_IF_ERROR(context.Check(Stage::kBlendFitting));
       const int32_t ga = groups.Find(a), gb = groups.Find(b);
-      if (ga == gb || !(group_has_piece[ga] || group_has_piece[gb])) continue;
+      if (ga == gb || !(group_has_piece[ga] || group_has_piece[gb]) ||
+          !(group_has_blend[ga] || group_has_blend[gb])) {
+        continue;
+      }
       BLENDSEG_ASSIGN_OR_RETURN(std::optional<BallChain> chain_a, chain_of(ga));
       BLENDSEG_ASSIGN_OR_RETURN(std::optional<BallChain> chain_b, chain_of(gb));
       if (!chain_a || !chain_b) continue;
@@ -524,6 +540,7 @@ absl::Status MergeBlendPieces(const Mesh& mesh, const FaceGraph& graph,
       group_faces[root] = std::move(faces);
       group_faces[root == ga ? gb : ga].clear();
       group_has_piece[root] = 1;
+      group_has_blend[root] = 1;
       group_chain[root] = fit->chain;
       group_radius[root] = fit->radius;
       merged_any = true;
@@ -539,6 +556,11 @@ absl::Status MergeBlendPieces(const Mesh& mesh, const FaceGraph& graph,
     if (groups.Find(p) != p) continue;
     new_id[p] = static_cast<int32_t>(merged.size());
     merged.push_back((*patches)[p]);
+    // A group rooted at a free-form piece is a blend now.
+    if (group_has_blend[p] && merged.back().patch_class != PatchClass::kBlend) {
+      merged.back().patch_class = PatchClass::kBlend;
+      merged.back().params = BlendParams{};
+    }
   }
   for (int32_t p = 0; p < count; ++p) new_id[p] = new_id[groups.Find(p)];
   for (int32_t p = 0; p < count; ++p) {
@@ -553,8 +575,9 @@ absl::Status MergeBlendPieces(const Mesh& mesh, const FaceGraph& graph,
     blend = BlendParams{};
     blend.supports = std::move(supports);
     target.rms_error = target.max_error = 0;
-    const auto& other = std::get<BlendParams>((*patches)[p].params).supports;
-    blend.supports.insert(blend.supports.end(), other.begin(), other.end());
+    if (const auto* other = std::get_if<BlendParams>(&(*patches)[p].params)) {
+      blend.supports.insert(blend.supports.end(), other->supports.begin(), other->supports.end());
+    }
   }
   for (size_t i = 0; i < merged.size(); ++i) {
     Patch& patch = merged[i];

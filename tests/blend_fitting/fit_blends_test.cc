@@ -1,7 +1,8 @@
 // Tests of stage 5 as a whole (FitBlends) on analytic free-form blends: a
 // fillet whose trajectory turns a right angle becomes two sections, each with
 // its own radius; a fillet whose radius grows from 3 to 9 gets that profile;
-// blend pieces that one rolling ball fits are merged into one patch.
+// blend pieces that one rolling ball fits are merged into one patch, with
+// the free-form pieces beside them.
 #include "blend_fitting/fit_blends.h"
 
 #include <algorithm>
@@ -103,33 +104,38 @@ TEST(FitBlendsTest, ARightAngleTurnGivesTwoSectionsWithTheirRadius) {
   EXPECT_EQ(blend.convergence.start, BlendStart::kOffset);
 }
 
-TEST(FitBlendsTest, AGrowingRadiusGivesAProfileAndPiecesMerge) {
-  // One fillet with r from 3 to 9 along 60, cut into three pieces (three
-  // patches), as refinement leaves a variable fillet that no primitive fits.
-  auto radius = [](double x) { return 3.0 + 6.0 * x / 60.0; };
-  Mesh mesh;
-  std::vector<int32_t> face_patch;
+// One fillet with r from 3 to 9 along 60, cut into three pieces (three
+// patches), as refinement leaves a variable fillet that no primitive fits.
+double GrowingRadius(double x) { return 3.0 + 6.0 * x / 60.0; }
+void GrowingFilletInThreePieces(Mesh* mesh, std::vector<int32_t>* face_patch) {
   for (int piece = 0; piece < 3; ++piece) {
     const double x0 = 20.0 * piece, x1 = x0 + 20.0;
     AddStrip(Fillet({x0, 0, 0}, {x1, 0, 0}, {0, -1, 0}, {0, 0, 1},
-                    [=](double t) { return radius(x0 + t * (x1 - x0)); }),
-             40, 10, &mesh);
-    face_patch.resize(mesh.faces.size(), piece);
+                    [=](double t) { return GrowingRadius(x0 + t * (x1 - x0)); }),
+             40, 10, mesh);
+    face_patch->resize(mesh->faces.size(), piece);
   }
   // Weld the pieces' shared seams so that the patches are neighbours.
-  std::vector<int32_t> remap(mesh.positions.size());
+  std::vector<int32_t> remap(mesh->positions.size());
   for (size_t v = 0; v < remap.size(); ++v) {
     remap[v] = static_cast<int32_t>(v);
     for (size_t w = 0; w < v; ++w) {
-      if ((mesh.positions[w] - mesh.positions[v]).norm() < 1e-9) {
+      if ((mesh->positions[w] - mesh->positions[v]).norm() < 1e-9) {
         remap[v] = remap[w];
         break;
       }
     }
   }
-  for (auto& face : mesh.faces) {
+  for (auto& face : mesh->faces) {
     for (int c = 0; c < 3; ++c) face[c] = remap[face[c]];
   }
+}
+
+TEST(FitBlendsTest, AGrowingRadiusGivesAProfileAndPiecesMerge) {
+  Mesh mesh;
+  std::vector<int32_t> face_patch;
+  GrowingFilletInThreePieces(&mesh, &face_patch);
+  auto radius = [](double x) { return GrowingRadius(x); };
   const FaceCurvature curvature =
       ConvexCurvature(mesh, [&](const Vector3d& p) { return radius(p.x()); });
   std::vector<Patch> patches;
@@ -151,6 +157,45 @@ TEST(FitBlendsTest, AGrowingRadiusGivesAProfileAndPiecesMerge) {
   EXPECT_NEAR(std::max(first, last), 9.0, 0.9);
   EXPECT_NEAR(blend.radius, 6.0, 0.3);
   EXPECT_TRUE(blend.sections.empty());
+}
+
+// A coarse tessellation leaves pieces of a variable fillet that fit no
+// primitive and join no two surfaces tangentially: free-form patches. They
+// join an adjacent blend piece when one rolling ball fits the union; pieces
+// that are all free-form stay as they are.
+TEST(FitBlendsTest, FreeFormPiecesJoinAnAdjacentBlend) {
+  Mesh mesh;
+  std::vector<int32_t> face_patch;
+  GrowingFilletInThreePieces(&mesh, &face_patch);
+  const FaceCurvature curvature =
+      ConvexCurvature(mesh, [&](const Vector3d& p) { return GrowingRadius(p.x()); });
+  for (const bool middle_is_blend : {true, false}) {
+    SCOPED_TRACE(middle_is_blend ? "free-form, blend, free-form" : "three free-form pieces");
+    std::vector<int32_t> labels = face_patch;
+    std::vector<Patch> patches;
+    for (int piece = 0; piece < 3; ++piece) {
+      Patch patch = OneFreeformBlend(mesh)[0];
+      patch.id = piece;
+      if (piece != 1 || !middle_is_blend) {
+        patch.patch_class = PatchClass::kFreeform;
+        patch.params = FreeformParams{};
+      }
+      patches.push_back(patch);
+    }
+    ASSERT_TRUE(FitBlends(mesh, BuildFaceGraph(mesh), curvature, /*merge_tolerance=*/1e-3, {}, {},
+                          &labels, &patches)
+                    .ok());
+    if (!middle_is_blend) {
+      EXPECT_EQ(patches.size(), 3u);
+      EXPECT_EQ(labels, face_patch);
+      continue;
+    }
+    ASSERT_EQ(patches.size(), 1u);
+    EXPECT_EQ(patches[0].patch_class, PatchClass::kBlend);
+    EXPECT_TRUE(std::all_of(labels.begin(), labels.end(), [](int32_t p) { return p == 0; }));
+    const auto& blend = std::get<BlendParams>(patches[0].params);
+    EXPECT_NEAR(blend.radius, 6.0, 0.3);
+  }
 }
 
 TEST(FitBlendsTest, RejectsSizesThatDoNotMatchTheMesh) {
