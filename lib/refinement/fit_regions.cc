@@ -360,6 +360,29 @@ class Refiner {
   }
   bool Fits(int32_t f, const PrimitiveFit& fit) const { return Residual(f, fit) <= 1.0; }
 
+  // Whether face f lies on a curved primitive as a flat chord of it: its
+  // corners within the tolerance, its normal within the normal allowance
+  // plus the turn of the surface normal from its centroid to its corners.
+  // A coarse tessellation's face spans a fillet's turn by 20 degrees or
+  // more, so the plain normal test refuses it (dome_block at 3000 faces,
+  // exact: a 5-face piece between dome and fillet, whose faces are on the
+  // fillet's torus to 1e-5 mm, made the dome a "blend"). Only used for the
+  // few faces of a region that its neighbours may explain: in the growth
+  // it let faces of the neighbouring surfaces in (variable_fillet at 3000
+  // faces: type_acc 0.997 -> 0.552).
+  bool FitsAsChord(int32_t f, const PrimitiveFit& fit) const {
+    if (fit.type == PrimitiveType::kPlane || VertexDistance(f, fit) > tolerance_) return false;
+    const Vec3 surface_normal = PrimitiveNormal(fit, centroid_[f]);
+    double spread = 0;
+    for (int32_t v : mesh_.faces[f]) {
+      const double c = std::abs(PrimitiveNormal(fit, mesh_.positions[v]).dot(surface_normal));
+      spread = std::max(spread, std::acos(std::min(1.0, c)));
+    }
+    const double allowed = std::acos(std::min(1.0, cos_normal_tolerance_[f])) + spread;
+    return allowed >= 0.5 * M_PI ||
+           std::abs(surface_normal.dot(normal_[f])) >= std::cos(allowed);
+  }
+
   // fits[i - begin] = Fits(faces[i], fit) for i in [begin, end), in
   // parallel. Callers add up areas in list order themselves, so that sums do
   // not depend on the threads. False when cancelled.
@@ -1226,10 +1249,11 @@ class Refiner {
       std::sort(larger.begin(), larger.end());
       larger.erase(std::unique(larger.begin(), larger.end()), larger.end());
       double total = 0, explained = 0;
+      const bool few = faces.size() < static_cast<size_t>(kMaxIslandFaces);
       for (int32_t f : faces) {
         total += area_[f];
         for (int32_t s : larger) {
-          if (Fits(f, *regions_[s].fit)) {
+          if (Fits(f, *regions_[s].fit) || (few && FitsAsChord(f, *regions_[s].fit))) {
             explained += area_[f];
             break;
           }

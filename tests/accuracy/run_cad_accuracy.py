@@ -10,9 +10,12 @@ parts decimated onto their own vertices to 800 and 3000 faces: fans of
 slivers on planes, a few triangles across a fillet) into OUT/meshes, starts
 DIR/bin/blendseg-server --listen 127.0.0.1:0, runs
     DIR/bin/blendseg segment MESH --server HOST:PORT --out OUT/NAME
-for each, scores OUT/NAME with SHARED/tools/eval/evaluate.py, prints the
-per-mesh table and checks the means and per-mesh floors of FILE (default
-cad_thresholds.json beside this script). Exit 0 when every check passes,
+for each, once with the client's default position quantisation and once
+lossless (--quantization-bits 0: the exact vertices, as `blendseg edit`
+sends them), scores OUT/16-bit/NAME and OUT/lossless/NAME with
+SHARED/tools/eval/evaluate.py, prints the per-mesh tables and checks the
+means and per-mesh floors of FILE (default cad_thresholds.json beside this
+script) on both sets. Exit 0 when every check passes,
 1 when one fails, 77 (skip) without the ground truth, the evaluator or numpy.
 """
 import argparse
@@ -20,10 +23,11 @@ import json
 import os
 import subprocess
 import sys
+import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
-import run_accuracy as harness  # Server, run_client, log  # noqa: E402
+import run_accuracy as harness  # Server, log  # noqa: E402
 
 SKIP = 77
 METRICS = ("type_acc", "blend_iou", "seg_miou_area")
@@ -70,26 +74,60 @@ def main(argv=None):
                             os.path.join(a.out, "server.log"))
     address = server.start()
     client = os.path.join(a.build, "bin", "blendseg")
-    rows = []
+    sets = {}  # "16-bit" / "lossless" -> rows
     try:
-        for ply in sorted(f for f in os.listdir(meshes) if f.endswith(".ply")):
-            name = ply[:-4]
-            mesh = os.path.join(meshes, ply)
-            pred = os.path.join(a.out, name)
-            err, wall = harness.run_client(client, mesh, address, pred)
-            row = {"name": name, "status": "invalid: " + err} if err else evaluate.evaluate(mesh, pred)
-            row["time_ms"] = wall
-            rows.append(row)
-            log("  %-24s %s" % (name, " ".join(
-                "%s %s" % (m, "-" if row.get(m) is None else "%.3f" % row[m]) for m in METRICS)
-                if row.get("status") == "ok" else row.get("status")))
+        for label, bits in (("16-bit", None), ("lossless", 0)):
+            rows = sets.setdefault(label, [])
+            log("%s positions:" % label)
+            for ply in sorted(f for f in os.listdir(meshes) if f.endswith(".ply")):
+                name = ply[:-4]
+                mesh = os.path.join(meshes, ply)
+                pred = os.path.join(a.out, label, name)
+                err, wall = run_client(client, mesh, address, pred, bits)
+                row = ({"name": name, "status": "invalid: " + err} if err
+                       else evaluate.evaluate(mesh, pred))
+                row["time_ms"] = wall
+                rows.append(row)
+                log("  %-24s %s" % (name, " ".join(
+                    "%s %s" % (m, "-" if row.get(m) is None else "%.3f" % row[m]) for m in METRICS)
+                    if row.get("status") == "ok" else row.get("status")))
     finally:
         stop_err = server.stop()
     failures = []
     if stop_err:
         failures.append(stop_err)
+    for label, rows in sets.items():
+        failures += check(label, rows, th, log)
+    if failures:
+        log("")
+        for f in failures:
+            log("FAIL: " + f)
+        return 1
+    return 0
 
+
+def run_client(client, mesh, server, out_dir, bits):
+    """blendseg segment; bits None = the client's default quantisation."""
+    os.makedirs(out_dir, exist_ok=True)
+    cmd = [client, "segment", mesh, "--server", server, "--out", out_dir, "--timeout", "300"]
+    if bits is not None:
+        cmd += ["--quantization-bits", str(bits)]
+    t0 = time.monotonic()
+    with open(os.path.join(out_dir, "client.log"), "w") as lf:
+        try:
+            rc = subprocess.run(cmd, stdout=lf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                timeout=330).returncode
+        except subprocess.TimeoutExpired:
+            rc = -1
+    wall = (time.monotonic() - t0) * 1000.0
+    return (None if rc == 0 else "client exit %d (see %s/client.log)" % (rc, out_dir)), wall
+
+
+def check(label, rows, th, log):
+    """Prints the table of one set and returns its failures."""
+    failures = []
     log("")
+    log("%s positions" % label)
     log("| mesh | faces | type_acc | blend_iou | seg_miou_area | gt_p | pred_p | time_ms |")
     log("|---|---|---|---|---|---|---|---|")
     for r in rows:
@@ -99,7 +137,7 @@ def main(argv=None):
             r.get("n_gt_patches", "-"), r.get("n_pred_patches", "-"), r["time_ms"]))
     for r in rows:
         if r.get("status") != "ok":
-            failures.append("%s: %s" % (r["name"], r.get("status")))
+            failures.append("%s %s: %s" % (label, r["name"], r.get("status")))
 
     ok = [r for r in rows if r.get("status") == "ok"]
     log("")
@@ -111,19 +149,15 @@ def main(argv=None):
         log("mean %-14s %.3f over %2d meshes (target %.2f, floor %.2f): %s" % (
             metric, mean, len(values), rule["target"], rule["floor"], verdict))
         if verdict == "FAIL":
-            failures.append("mean %s %.3f below its floor %.2f" % (metric, mean, rule["floor"]))
+            failures.append("%s: mean %s %.3f below its floor %.2f" % (label, metric, mean, rule["floor"]))
         floor = th["each_floor"].get(metric)
         if floor is not None:
             low = [(r["name"], r[metric]) for r in ok if r.get(metric) is not None and r[metric] < floor]
             log("each %-14s min %.3f (floor %.2f): %s" % (
                 metric, min(values) if values else float("nan"), floor, "FAIL" if low else "PASS"))
-            failures += ["%s %s %.3f below the per-mesh floor %.2f" % (n, metric, v, floor) for n, v in low]
-    if failures:
-        log("")
-        for f in failures:
-            log("FAIL: " + f)
-        return 1
-    return 0
+            failures += ["%s: %s %s %.3f below the per-mesh floor %.2f" % (label, n, metric, v, floor)
+                         for n, v in low]
+    return failures
 
 
 if __name__ == "__main__":
