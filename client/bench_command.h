@@ -22,7 +22,7 @@ struct BenchOptions {
   std::vector<std::string> inputs;  // mesh files, at least one
   ConnectionOptions connection;
   int repeat = 3;              // runs per input, >= 1
-  int quantization_bits = 16;  // as for segment
+  int quantization_bits = 20;  // as for segment
   v1::SegmentOptions options;  // sent with every run
   // When set, every input is also edited `repeat` times after its segment
   // runs: this request's operation and edit_options on every blend (its

@@ -688,7 +688,7 @@ usage:
                    [--face-initial-class] [--face-curvature]
       Segment one mesh (.ply .obj .off .stl .drc) and write DIR/result.json and
       DIR/segmentation.ply (input faces coloured by patch). Face i of the results
-      is face i of INPUT. --quantization-bits: Draco position bits, default 16,
+      is face i of INPUT. --quantization-bits: Draco position bits, default 20,
       0 = lossless. --option sets a SegmentOptions field by its dotted path,
       e.g. --option initial_labelling.sigma1=0.25 (see 'blendseg info').
   blendseg edit INPUT --out DIR [--server HOST:PORT]

@@ -33,7 +33,7 @@ struct LoadOptions {
   // after it started (expect CANCELLED).
   std::optional<std::chrono::milliseconds> deadline;
   std::optional<std::chrono::milliseconds> cancel_after;
-  int quantization_bits = 16;  // as for segment
+  int quantization_bits = 20;  // as for segment
   v1::SegmentOptions options;  // sent with every call
   // How long the Segment after the load may keep meeting RESOURCE_EXHAUSTED
   // (the server may still be winding down cancelled jobs) before the server

@@ -41,7 +41,7 @@ struct SegmentCommandOptions {
   std::string out_dir;  // created if missing
   ConnectionOptions connection;
   v1::SegmentOptions options;  // sent as is; unset fields = server defaults
-  int quantization_bits = 16;  // position quantisation for Draco; 0 = lossless
+  int quantization_bits = 20;  // position quantisation for Draco; 0 = lossless
   // Extra per-face arrays to request and write into result.json.
   bool face_initial_class = false;
   bool face_curvature = false;
