@@ -747,7 +747,7 @@ def list_gt(gt_dir, filt):
     return names
 
 
-def run_client(client, mesh, server, out_dir, timeout_s=CLIENT_TIMEOUT_S):
+def run_client(client, mesh, server, out_dir, timeout_s=CLIENT_TIMEOUT_S, extra_args=()):
     os.makedirs(out_dir, exist_ok=True)
     res = os.path.join(out_dir, "result.json")
     if os.path.exists(res):
@@ -756,7 +756,7 @@ def run_client(client, mesh, server, out_dir, timeout_s=CLIENT_TIMEOUT_S):
     with open(os.path.join(out_dir, "client.log"), "w") as lf:
         try:
             p = subprocess.run([client, "segment", mesh, "--server", server, "--out", out_dir,
-                                "--timeout", "%.0f" % timeout_s],
+                                "--timeout", "%.0f" % timeout_s] + list(extra_args),
                                stdout=lf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                timeout=timeout_s + 30)
             rc = p.returncode

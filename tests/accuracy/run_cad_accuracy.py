@@ -12,7 +12,7 @@ DIR/bin/blendseg-server --listen 127.0.0.1:0, runs
     DIR/bin/blendseg segment MESH --server HOST:PORT --out OUT/NAME
 for each, once with the client's default position quantisation and once
 lossless (--quantization-bits 0: the exact vertices, as `blendseg edit`
-sends them), scores OUT/16-bit/NAME and OUT/lossless/NAME with
+sends them), scores OUT/default-quantisation/NAME and OUT/lossless/NAME with
 SHARED/tools/eval/evaluate.py, prints the per-mesh tables and checks the
 means and per-mesh floors of FILE (default cad_thresholds.json beside this
 script) on both sets. Exit 0 when every check passes,
@@ -23,11 +23,10 @@ import json
 import os
 import subprocess
 import sys
-import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
-import run_accuracy as harness  # Server, log  # noqa: E402
+import run_accuracy as harness  # Server, run_client, log  # noqa: E402
 
 SKIP = 77
 METRICS = ("type_acc", "blend_iou", "seg_miou_area")
@@ -74,16 +73,18 @@ def main(argv=None):
                             os.path.join(a.out, "server.log"))
     address = server.start()
     client = os.path.join(a.build, "bin", "blendseg")
-    sets = {}  # "16-bit" / "lossless" -> rows
+    sets = {}  # "default" / "lossless" -> rows
     try:
-        for label, bits in (("16-bit", None), ("lossless", 0)):
+        for label, bits in (("default-quantisation", None), ("lossless", 0)):
             rows = sets.setdefault(label, [])
             log("%s positions:" % label)
             for ply in sorted(f for f in os.listdir(meshes) if f.endswith(".ply")):
                 name = ply[:-4]
                 mesh = os.path.join(meshes, ply)
                 pred = os.path.join(a.out, label, name)
-                err, wall = run_client(client, mesh, address, pred, bits)
+                err, wall = harness.run_client(
+                    client, mesh, address, pred,
+                    extra_args=() if bits is None else ("--quantization-bits", str(bits)))
                 row = ({"name": name, "status": "invalid: " + err} if err
                        else evaluate.evaluate(mesh, pred))
                 row["time_ms"] = wall
@@ -104,23 +105,6 @@ def main(argv=None):
             log("FAIL: " + f)
         return 1
     return 0
-
-
-def run_client(client, mesh, server, out_dir, bits):
-    """blendseg segment; bits None = the client's default quantisation."""
-    os.makedirs(out_dir, exist_ok=True)
-    cmd = [client, "segment", mesh, "--server", server, "--out", out_dir, "--timeout", "300"]
-    if bits is not None:
-        cmd += ["--quantization-bits", str(bits)]
-    t0 = time.monotonic()
-    with open(os.path.join(out_dir, "client.log"), "w") as lf:
-        try:
-            rc = subprocess.run(cmd, stdout=lf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                timeout=330).returncode
-        except subprocess.TimeoutExpired:
-            rc = -1
-    wall = (time.monotonic() - t0) * 1000.0
-    return (None if rc == 0 else "client exit %d (see %s/client.log)" % (rc, out_dir)), wall
 
 
 def check(label, rows, th, log):

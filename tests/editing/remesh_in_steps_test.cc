@@ -239,7 +239,7 @@ TEST(RemeshInStepsTest, AStopReturnsAtThatStepWithAValidMesh) {
   }
 }
 
-TEST(RemeshInStepsTest, NoFacesIsNothingToDo) {
+TEST(RemeshInStepsTest, AnEmptyZoneRunsNoStepAndSucceeds) {
   Scene scene = MakeScene();
   int calls = 0;
   EXPECT_TRUE(RemeshInSteps({}, ParamsOf(scene, 3), &scene.mesh, [&calls] {
