@@ -77,6 +77,7 @@ add_library(blendseg_editing STATIC
   editing/ball_sweep.cc
   editing/edit_blends.cc
   editing/edit_targets.cc
+  editing/edit_validation.cc
   editing/new_trajectory.cc
   editing/planar_region.cc
   editing/remesh_in_steps.cc

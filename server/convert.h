@@ -19,6 +19,7 @@
 #include "blendseg/v1/blendseg.pb.h"
 #include "common/stage.h"
 #include "editing/edit_blends.h"
+#include "editing/edit_validation.h"
 #include "mesh/mesh.h"
 #include "mesh/repair.h"
 #include "pipeline/segment.h"

@@ -85,16 +85,13 @@ struct EditResult {
   std::vector<StageTiming> timings;
 };
 
-// ValidateEditSpec returns INVALID_ARGUMENT naming the first bad field
-// (e.g. "set_radius.radius must be > 0, got -1").
-absl::Status ValidateEditSpec(const EditSpec& spec);
-
 // EditBlends edits `mesh` (the mesh that was segmented, a closed or open
 // 2-manifold) given its segmentation (`face_patch` per face of `mesh`,
 // `patches` with fitted primitives and blend fits).
 // Errors, with a message that names the blend and the reason; nothing is
 // returned half-done:
-//  - INVALID_ARGUMENT: a bad spec (see ValidateEditSpec), a face_patch of the
+//  - INVALID_ARGUMENT: a bad spec or options (see editing/edit_validation.h:
+//    ValidateEditSpec, ValidateEditOptions), a face_patch of the
 //    wrong size, a non-manifold mesh;
 //  - NOT_FOUND: a patch id that does not exist;
 //  - FAILED_PRECONDITION: a chosen patch that is not a blend; a blend without

@@ -7,6 +7,7 @@
 #include "absl/status/statusor.h"
 #include "common/stage.h"
 #include "editing/edit_blends.h"
+#include "editing/edit_validation.h"
 #include "mesh/mesh.h"
 #include "mesh/repair.h"
 #include "pipeline/segment.h"

@@ -12,6 +12,7 @@
 #include <gtest/gtest.h>
 
 #include "editing/ball_sweep.h"
+#include "editing/edit_validation.h"
 #include "editing/new_trajectory.h"
 #include "editing/support_surface.h"
 #include "mesh/mesh_io.h"
