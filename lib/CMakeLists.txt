@@ -72,6 +72,13 @@ target_link_libraries(blendseg_blend_fitting PUBLIC blendseg_patches blendseg_cu
                       blendseg_mesh absl::flat_hash_map
                       PRIVATE CGAL::CGAL CGAL::Eigen3_support TBB::tbb)
 
+# The accepted range of every API option (pipeline/option_ranges.h): a table
+# of its own, so that both the editing and the pipeline validators use it.
+add_library(blendseg_option_ranges STATIC
+  pipeline/option_ranges.cc)
+target_include_directories(blendseg_option_ranges PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(blendseg_option_ranges PUBLIC absl::status absl::strings absl::span)
+
 # Stage 6: blend editing.
 add_library(blendseg_editing STATIC
   editing/ball_sweep.cc
@@ -84,6 +91,7 @@ add_library(blendseg_editing STATIC
   editing/self_intersections.cc
   editing/support_surface.cc)
 target_link_libraries(blendseg_editing PUBLIC blendseg_fitting blendseg_patches blendseg_mesh blendseg_common
+                      blendseg_option_ranges
                       PRIVATE absl::flat_hash_map absl::flat_hash_set CGAL::CGAL TBB::tbb)
 
 add_library(blendseg_pipeline STATIC

@@ -11,7 +11,11 @@ absl::StatusOr<EditRunResult> RunEdit(const Mesh& input, const SegmentOptions& s
                                       const SegmentOutputs& outputs, const EditSpec& spec,
                                       const EditOptions& edit_options, const MeshLimits& limits,
                                       const RunContext& context) {
+  // Every check of the request before the first segmentation, so that a bad
+  // edit fails at once.
   if (absl::Status valid = ValidateEditSpec(spec); !valid.ok()) return valid;
+  if (absl::Status valid = ValidateEditOptions(edit_options); !valid.ok()) return valid;
+  if (absl::Status valid = ValidateSegmentOptions(segment_options); !valid.ok()) return valid;
   EditRunResult run;
   absl::StatusOr<SegmentResult> input_segmentation =
       RunSegmentation(input, segment_options, outputs, limits, context);

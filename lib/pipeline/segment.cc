@@ -1,5 +1,6 @@
 #include "pipeline/segment.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <string>
@@ -13,22 +14,93 @@
 #include "fitting/primitive_fit.h"
 #include "mesh/face_graph.h"
 #include "patches/components.h"
+#include "pipeline/option_ranges.h"
 
 namespace blendseg {
 namespace {
 
-absl::Status RequirePositive(double value, const char* name) {
-  if (!(value > 0) || !std::isfinite(value)) {
-    return absl::InvalidArgumentError(absl::StrCat(name, " must be > 0, got ", value));
+// Proto numbers of the lib's enums (see blendseg.v1), -1 for a value that
+// is none of them, so that the range table's enum rows check them.
+int ProtoNumber(PatchMethod method) {
+  switch (method) {
+    case PatchMethod::kPaper: return 1;
+    case PatchMethod::kFitDriven: return 2;
   }
-  return absl::OkStatus();
+  return -1;
+}
+int ProtoNumber(BlendStart start) {
+  switch (start) {
+    case BlendStart::kAuto: return 1;
+    case BlendStart::kPrimitive: return 2;
+    case BlendStart::kOffset: return 3;
+    case BlendStart::kSkeleton: return 4;
+  }
+  return -1;
+}
+int ProtoNumber(BlendRadiusMode mode) {
+  switch (mode) {
+    case BlendRadiusMode::kAuto: return 1;
+    case BlendRadiusMode::kConstant: return 2;
+    case BlendRadiusMode::kVariable: return 3;
+  }
+  return -1;
 }
 
-absl::Status RequireNonNegative(double value, const char* name) {
-  if (!(value >= 0) || !std::isfinite(value)) {
-    return absl::InvalidArgumentError(absl::StrCat(name, " must be >= 0, got ", value));
-  }
-  return absl::OkStatus();
+// RangedValue is one option's value under its SegmentOptionRanges() field.
+struct RangedValue {
+  const char* field;
+  double value;
+};
+
+// RangedValues lists every option the range table has a row for.
+std::vector<RangedValue> RangedValues(const SegmentOptions& o) {
+  const InitialLabellingOptions& il = o.initial_labelling;
+  const SuperfacetOptions& sf = o.superfacets;
+  const SuperfacetLabellingOptions& sl = o.superfacet_labelling;
+  const FitRegionOptions& r = o.refinement;
+  const BlendRoleOptions& br = o.blend_roles;
+  const BlendFitOptions& bf = o.blend_fitting;
+  return {
+      {"curvature.neighbourhood_radius", o.curvature.neighbourhood_radius},
+      {"initial_labelling.curvature_length", il.curvature_length},
+      {"initial_labelling.sigma1", il.sigma1},
+      {"initial_labelling.beta1", il.beta1},
+      {"initial_labelling.xi", il.xi},
+      {"superfacets.lambda", sf.lambda},
+      {"superfacets.alpha", sf.alpha},
+      {"superfacets.eps_same", sf.eps_same},
+      {"superfacets.eps_different", sf.eps_different},
+      {"superfacets.max_iterations", static_cast<double>(sf.max_iterations)},
+      {"superfacets.converged_fraction", sf.converged_fraction},
+      {"superfacet_labelling.sigma", sl.sigma},
+      {"superfacet_labelling.beta", sl.beta},
+      {"superfacet_labelling.xi", sl.xi},
+      {"superfacet_labelling.k3_variance_scale", sl.k3_variance_scale},
+      {"superfacet_labelling.instance_angle", sl.instance_angle},
+      {"superfacet_labelling.instance_curvature", sl.instance_curvature},
+      {"patch_method", static_cast<double>(ProtoNumber(o.patch_method))},
+      {"refinement.noise_factor", r.noise_factor},
+      {"refinement.tolerance_floor", r.tolerance_floor},
+      {"refinement.normal_tolerance", r.normal_tolerance},
+      {"refinement.inlier_fraction", r.inlier_fraction},
+      {"refinement.min_region_faces", static_cast<double>(r.min_region_faces)},
+      {"refinement.sharp_angle", r.sharp_angle},
+      {"refinement.max_rounds", static_cast<double>(r.max_rounds)},
+      {"blend_roles.tangent_angle", br.tangent_angle},
+      {"blend_roles.tangent_angle_mesh", br.tangent_angle_mesh},
+      {"blend_roles.tangent_fraction", br.tangent_fraction},
+      {"blend_roles.max_arc", br.max_arc},
+      {"blend_fitting.start", static_cast<double>(ProtoNumber(bf.start))},
+      {"blend_fitting.radius_mode", static_cast<double>(ProtoNumber(bf.radius_mode))},
+      {"blend_fitting.beta2", bf.rolling_ball.beta2},
+      {"blend_fitting.max_iterations", static_cast<double>(bf.rolling_ball.max_iterations)},
+      {"blend_fitting.radius_tolerance", bf.rolling_ball.radius_tolerance},
+      {"blend_fitting.alternate", bf.rolling_ball.alternate ? 1.0 : 0.0},
+      {"blend_fitting.node_spacing", bf.node_spacing},
+      {"blend_fitting.split_angle", bf.chains.split_angle},
+      {"blend_fitting.profile_threshold", bf.profile_threshold},
+      {"blend_fitting.radius_smoothness", bf.rolling_ball.radius_smoothness},
+  };
 }
 
 // Key of a position by its bits (welding in repair is bitwise too).
@@ -167,29 +239,28 @@ absl::StatusOr<PaperPatches> MakePaperPatches(const Mesh& mesh, const FaceGraph&
 }  // namespace
 
 absl::Status ValidateSegmentOptions(const SegmentOptions& options) {
-  BLENDSEG_RETURN_IF_ERROR(
-      RequirePositive(options.curvature.neighbourhood_radius, "curvature.neighbourhood_radius"));
-  const InitialLabellingOptions& initial = options.initial_labelling;
-  BLENDSEG_RETURN_IF_ERROR(
-      RequirePositive(initial.curvature_length, "initial_labelling.curvature_length"));
-  BLENDSEG_RETURN_IF_ERROR(RequirePositive(initial.sigma1, "initial_labelling.sigma1"));
-  BLENDSEG_RETURN_IF_ERROR(RequireNonNegative(initial.beta1, "initial_labelling.beta1"));
-  BLENDSEG_RETURN_IF_ERROR(RequireNonNegative(initial.xi, "initial_labelling.xi"));
+  const std::vector<RangedValue> values = RangedValues(options);
+  const absl::Span<const OptionRange> ranges = SegmentOptionRanges();
+  if (values.size() != ranges.size()) {
+    return absl::InternalError(absl::StrCat("SegmentOptions has ", values.size(),
+                                            " ranged values but the range table ", ranges.size(),
+                                            " rows"));
+  }
+  for (const OptionRange& range : ranges) {
+    const auto value = std::find_if(values.begin(), values.end(), [&](const RangedValue& v) {
+      return std::strcmp(v.field, range.field) == 0;
+    });
+    if (value == values.end()) {
+      return absl::InternalError(absl::StrCat("SegmentOptions has no value for ", range.field));
+    }
+    BLENDSEG_RETURN_IF_ERROR(CheckOptionValue(range, value->value));
+  }
+  // The stages' own preconditions, which every value in range meets (the
+  // range table's tests make sure); kept as a second line of defence.
   BLENDSEG_RETURN_IF_ERROR(ValidateSuperfacetOptions(options.superfacets));
   BLENDSEG_RETURN_IF_ERROR(ValidateSuperfacetLabellingOptions(options.superfacet_labelling));
   BLENDSEG_RETURN_IF_ERROR(ValidateFitRegionOptions(options.refinement));
-  const BlendRoleOptions& roles = options.blend_roles;
-  BLENDSEG_RETURN_IF_ERROR(RequirePositive(roles.tangent_angle, "blend_roles.tangent_angle"));
-  BLENDSEG_RETURN_IF_ERROR(
-      RequirePositive(roles.tangent_angle_mesh, "blend_roles.tangent_angle_mesh"));
-  BLENDSEG_RETURN_IF_ERROR(
-      RequirePositive(roles.tangent_fraction, "blend_roles.tangent_fraction"));
-  BLENDSEG_RETURN_IF_ERROR(RequirePositive(roles.max_arc, "blend_roles.max_arc"));
   BLENDSEG_RETURN_IF_ERROR(ValidateBlendFitOptions(options.blend_fitting));
-  if (options.patch_method != PatchMethod::kPaper &&
-      options.patch_method != PatchMethod::kFitDriven) {
-    return absl::InvalidArgumentError("patch_method must be PAPER or FIT_DRIVEN");
-  }
   return absl::OkStatus();
 }
 

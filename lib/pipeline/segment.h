@@ -81,8 +81,13 @@ absl::StatusOr<SegmentResult> RunSegmentation(const Mesh& input, const SegmentOp
                                               const MeshLimits& limits,
                                               const RunContext& context);
 
-// ValidateSegmentOptions returns INVALID_ARGUMENT naming the first option out
-// of range (e.g. "initial_labelling.sigma1 must be > 0, got -1").
+// ValidateSegmentOptions checks every option against its row of
+// SegmentOptionRanges() (pipeline/option_ranges.h) in table order; it
+// returns INVALID_ARGUMENT naming the first option out of range, NaN and
+// infinities included (e.g. "initial_labelling.sigma1 must be a finite
+// number in (0, 10], got -1"). Repair options are not part of the API and
+// not checked. RunSegmentation calls it first; the server calls it before
+// it queues a job.
 absl::Status ValidateSegmentOptions(const SegmentOptions& options);
 
 }  // namespace blendseg
