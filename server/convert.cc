@@ -19,8 +19,6 @@ namespace {
 
 using google::protobuf::io::CodedOutputStream;
 
-constexpr double kPi = 3.14159265358979323846;
-
 void SetVec3(const Eigen::Vector3d& v, v1::Vec3* out) {
   out->set_x(v.x());
   out->set_y(v.y());
@@ -61,42 +59,15 @@ size_t DelimitedFieldSize(size_t payload) {
 // to 5 bytes.
 constexpr size_t kFaceArraysOverhead = 11 + 4 * 6;
 
-// ProfileFromProto checks and converts the radius samples of `field`
-// ("radius_profile.samples"): at least two, t in [0, 1] strictly
-// increasing, radii finite and > 0.
-absl::StatusOr<std::vector<RadiusSample>> ProfileFromProto(
-    const google::protobuf::RepeatedPtrField<v1::RadiusSample>& samples, const char* field) {
-  if (samples.size() < 2) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        field, " needs at least 2 samples (t = 0 and t = 1 for a linear ramp), got ",
-        samples.size()));
-  }
+// ProfileFromProto converts radius samples (ValidateEditSpec checks them).
+std::vector<RadiusSample> ProfileFromProto(
+    const google::protobuf::RepeatedPtrField<v1::RadiusSample>& samples) {
   std::vector<RadiusSample> out;
   out.reserve(static_cast<size_t>(samples.size()));
-  for (int i = 0; i < samples.size(); ++i) {
-    const v1::RadiusSample& sample = samples.Get(i);
-    if (!(sample.t() >= 0.0 && sample.t() <= 1.0)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, "[", i, "].t must be in [0, 1], got ", sample.t()));
-    }
-    if (i > 0 && !(sample.t() > samples.Get(i - 1).t())) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          field, "[", i, "].t must be greater than ", field, "[", i - 1, "].t (",
-          samples.Get(i - 1).t(), "), got ", sample.t(), "; samples are sorted by t"));
-    }
-    if (!(std::isfinite(sample.radius()) && sample.radius() > 0.0)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, "[", i, "].radius must be > 0, got ", sample.radius()));
-    }
+  for (const v1::RadiusSample& sample : samples) {
     out.push_back(RadiusSample{sample.t(), sample.radius()});
   }
   return out;
-}
-
-// CheckPositive checks a length or factor field: finite and > 0.
-absl::Status CheckPositive(double value, const char* field) {
-  if (std::isfinite(value) && value > 0.0) return absl::OkStatus();
-  return absl::InvalidArgumentError(absl::StrCat(field, " must be > 0, got ", value));
 }
 
 void EditedBlendToProto(const EditedBlend& blend, v1::EditedBlend* out) {
@@ -570,40 +541,25 @@ absl::StatusOr<EditSpec> EditSpecFromProto(const v1::EditRequest& request) {
           "sharpen, add_blends");
     case v1::EditRequest::kSetRadius:
       spec.operation = EditOperation::kSetRadius;
-      BLENDSEG_RETURN_IF_ERROR(CheckPositive(request.set_radius().radius(), "set_radius.radius"));
       spec.radius = request.set_radius().radius();
       break;
     case v1::EditRequest::kScaleRadius:
       spec.operation = EditOperation::kScaleRadius;
-      BLENDSEG_RETURN_IF_ERROR(CheckPositive(request.scale_radius().scale(), "scale_radius.scale"));
       spec.scale = request.scale_radius().scale();
       break;
-    case v1::EditRequest::kRadiusProfile: {
+    case v1::EditRequest::kRadiusProfile:
       spec.operation = EditOperation::kRadiusProfile;
-      BLENDSEG_ASSIGN_OR_RETURN(spec.profile, ProfileFromProto(request.radius_profile().samples(),
-                                                               "radius_profile.samples"));
+      spec.profile = ProfileFromProto(request.radius_profile().samples());
       break;
-    }
     case v1::EditRequest::kSharpen:
       spec.operation = EditOperation::kSharpen;
       break;
     case v1::EditRequest::kAddBlends: {
       spec.operation = EditOperation::kAddBlends;
       const v1::AddBlends& add = request.add_blends();
-      if (add.profile_size() > 0) {
-        BLENDSEG_ASSIGN_OR_RETURN(spec.profile,
-                                  ProfileFromProto(add.profile(), "add_blends.profile"));
-      } else {
-        BLENDSEG_RETURN_IF_ERROR(CheckPositive(add.radius(), "add_blends.radius"));
-        spec.radius = add.radius();
-      }
-      if (add.has_sharp_angle()) {
-        if (!(add.sharp_angle() > 0.0 && add.sharp_angle() < kPi)) {
-          return absl::InvalidArgumentError(absl::StrCat(
-              "add_blends.sharp_angle must be in (0, pi) radians, got ", add.sharp_angle()));
-        }
-        spec.sharp_angle = add.sharp_angle();
-      }
+      spec.profile = ProfileFromProto(add.profile());
+      spec.radius = add.radius();
+      if (add.has_sharp_angle()) spec.sharp_angle = add.sharp_angle();
       break;
     }
     default:
@@ -611,6 +567,7 @@ absl::StatusOr<EditSpec> EditSpecFromProto(const v1::EditRequest& request) {
           "operation ", static_cast<int>(request.operation_case()), " is unknown"));
   }
   if (spec.operation != EditOperation::kAddBlends) {
+    // A uint32 id above 2^31 - 1 has no int32 patch id; the rest are lib's.
     std::vector<int32_t>& ids = spec.patch_ids;
     ids.reserve(static_cast<size_t>(request.patch_ids_size()));
     for (int i = 0; i < request.patch_ids_size(); ++i) {
@@ -618,12 +575,6 @@ absl::StatusOr<EditSpec> EditSpecFromProto(const v1::EditRequest& request) {
       if (id > static_cast<uint32_t>(std::numeric_limits<int32_t>::max())) {
         return absl::InvalidArgumentError(
             absl::StrCat("patch_ids[", i, "] = ", id, " is out of range"));
-      }
-      const auto repeated = std::find(ids.begin(), ids.end(), static_cast<int32_t>(id));
-      if (repeated != ids.end()) {
-        return absl::InvalidArgumentError(absl::StrCat("patch_ids[", i, "] = ", id,
-                                                       " repeats patch_ids[",
-                                                       repeated - ids.begin(), "]"));
       }
       ids.push_back(static_cast<int32_t>(id));
     }
@@ -634,23 +585,9 @@ absl::StatusOr<EditSpec> EditSpecFromProto(const v1::EditRequest& request) {
 
 absl::StatusOr<EditOptions> EditOptionsFromProto(const v1::EditOptions& options) {
   EditOptions out;
-  if (options.has_edge_length_factor()) {
-    const double factor = options.edge_length_factor();
-    // Below 0.1 the zone's face count grows 100-fold and more.
-    if (!(factor >= 0.1 && factor <= 10.0)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "edit_options.edge_length_factor must be in [0.1, 10], got ", factor));
-    }
-    out.edge_length_factor = factor;
-  }
-  if (options.has_remesh_iterations()) {
-    const int32_t iterations = options.remesh_iterations();
-    if (iterations < 0 || iterations > 50) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "edit_options.remesh_iterations must be in [0, 50], got ", iterations));
-    }
-    out.remesh_iterations = iterations;
-  }
+  if (options.has_edge_length_factor()) out.edge_length_factor = options.edge_length_factor();
+  if (options.has_remesh_iterations()) out.remesh_iterations = options.remesh_iterations();
+  BLENDSEG_RETURN_IF_ERROR(ValidateEditOptions(out));
   return out;
 }
 

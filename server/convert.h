@@ -96,23 +96,21 @@ absl::StatusOr<std::vector<v1::SegmentResultPart>> ResultToProto(
     const SegmentResult& result, const ResultContent& content,
     size_t max_part_bytes = kDefaultMaxPartBytes);
 
-// EditSpecFromProto converts the operation and patch ids of an edit
-// request. Checked here, so that a bad request is refused before it is
-// queued (then once more with blendseg::ValidateEditSpec):
-//  - an operation is set ("request has no operation: set one of ...");
-//  - set_radius.radius, scale_radius.scale, add_blends.radius (without a
-//    profile) are finite and > 0;
-//  - a profile (radius_profile.samples, add_blends.profile) has at least two
-//    samples, t in [0, 1] strictly increasing, radii finite and > 0;
-//  - add_blends.sharp_angle, when set, is in (0, pi);
-//  - patch_ids fit an int32 and do not repeat (ignored by add_blends).
+// EditSpecFromProto converts the operation and patch ids of an edit request
+// and checks them with blendseg::ValidateEditSpec (editing/edit_validation.h:
+// radii and scales finite and > 0, profiles, sharp_angle, at most
+// kMaxEditPatchIds ids without repeats; O(n log n)), so that a bad request
+// is refused before it is queued. Checked here only: an operation is set
+// ("request has no operation: set one of ...") and every patch id fits an
+// int32 (ids are ignored by add_blends).
 // Errors: INVALID_ARGUMENT naming the field and the value, e.g.
 // "set_radius.radius must be > 0, got -1".
 absl::StatusOr<EditSpec> EditSpecFromProto(const v1::EditRequest& request);
 
 // EditOptionsFromProto applies the defaults of blendseg.v1.EditOptions
-// (unset = EditOptions{}) and checks edge_length_factor in [0.1, 10] and
-// remesh_iterations in [0, 50] (INVALID_ARGUMENT naming the field).
+// (unset = EditOptions{}) and checks the result with
+// blendseg::ValidateEditOptions (the EditOptionRanges() table;
+// INVALID_ARGUMENT naming the field).
 absl::StatusOr<EditOptions> EditOptionsFromProto(const v1::EditOptions& options);
 
 // EditResultToProto converts an edit result into the EditResultPart

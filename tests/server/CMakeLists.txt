@@ -61,6 +61,13 @@ target_compile_definitions(server_sigterm_test PRIVATE
   BLENDSEG_SERVER_PATH="$<TARGET_FILE:blendseg-server>")
 add_dependencies(server_sigterm_test blendseg-server)
 
+# The option range table against the proto, and loopback: every option out
+# of range, NaN or infinite, and oversized patch_ids, refused before queueing.
+blendseg_add_test(option_validation_test
+  SOURCES option_validation_test.cc
+  LIBS blendseg_server_lib
+  LABELS server integration)
+
 # Conversion + loopback: the Edit RPC (validation, errors, cancellation,
 # deadlines, the queue, and a whole edit of a rounded box).
 blendseg_add_test(edit_service_test

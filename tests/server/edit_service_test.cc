@@ -596,10 +596,33 @@ TEST_F(EditServiceTest, EveryBadFieldIsRefusedBeforeQueueingWithTheFieldNamed) {
        "patch_ids[0] = 4294967295 is out of range"},
       {"edge length factor",
        [](v1::EditRequest* r) { r->mutable_edit_options()->set_edge_length_factor(0.01); },
-       "edit_options.edge_length_factor must be in [0.1, 10], got 0.01"},
+       "edit_options.edge_length_factor must be a finite number in [0.1, 10], got 0.01"},
       {"remesh iterations",
        [](v1::EditRequest* r) { r->mutable_edit_options()->set_remesh_iterations(-1); },
-       "edit_options.remesh_iterations must be in [0, 50], got -1"},
+       "edit_options.remesh_iterations must be an integer in [0, 20], got -1"},
+      // 21..50 used to be queued, segmented and only then refused by the
+      // editing stage.
+      {"remesh iterations above lib's cap",
+       [](v1::EditRequest* r) { r->mutable_edit_options()->set_remesh_iterations(30); },
+       "edit_options.remesh_iterations must be an integer in [0, 20], got 30"},
+      {"infinite edge length factor",
+       [](v1::EditRequest* r) {
+         r->mutable_edit_options()->set_edge_length_factor(std::numeric_limits<double>::infinity());
+       },
+       "edit_options.edge_length_factor must be a finite number in [0.1, 10], got inf"},
+      {"more patch ids than the limit",
+       [](v1::EditRequest* r) {
+         for (uint32_t id = 0; id <= 100000; ++id) r->add_patch_ids(id);
+       },
+       "patch_ids has 100001 ids, more than the limit of 100000"},
+      {"profile with equal t (lib used to allow)",
+       [](v1::EditRequest* r) {
+         auto* s = r->mutable_radius_profile()->mutable_samples();
+         AddSample(s, 0.0, 1.0);
+         AddSample(s, 0.0, 2.0);
+         AddSample(s, 1.0, 2.0);
+       },
+       "radius_profile.samples[1].t must be greater than radius_profile.samples[0].t"},
       {"segment option",
        [](v1::EditRequest* r) {
          r->mutable_options()->mutable_initial_labelling()->set_sigma1(-1);
