@@ -27,6 +27,7 @@
 #include "load_command.h"
 #include "mesh/mesh_io.h"
 #include "option_path.h"
+#include "pipeline/option_ranges.h"
 #include "progress.h"
 #include "result_json.h"
 #include "segment_command.h"
@@ -343,6 +344,18 @@ std::optional<UsageError> ProfileFromFlag(
   return std::nullopt;
 }
 
+// CheckOptionFlag checks a flag's value against the lib's range of the
+// option it sets (the server's rule, pipeline/option_ranges.h), so that the
+// CLI refuses it at once with the same message.
+std::optional<UsageError> CheckOptionFlag(const char* flag, const char* field, double value) {
+  const OptionRange* range = FindOptionRange(field);
+  if (range == nullptr) return std::nullopt;  // the server's to check
+  if (const absl::Status s = CheckOptionValue(*range, value); !s.ok()) {
+    return UsageError{absl::StrCat(flag, ": ", s.message())};
+  }
+  return std::nullopt;
+}
+
 // EditRequestFromArgs fills the operation, --patches and the edit options
 // of `request` from the flags of `blendseg edit`.
 std::optional<UsageError> EditRequestFromArgs(const ParsedArgs& a, v1::EditRequest* request) {
@@ -401,17 +414,22 @@ std::optional<UsageError> EditRequestFromArgs(const ParsedArgs& a, v1::EditReque
     }
   }
   if (auto factor = a.Get("--edge-length-factor")) {
-    if (!ParseNumber(*factor, &value) || value <= 0) {
-      return UsageError{
-          absl::StrCat("--edge-length-factor must be a number > 0, got '", *factor, "'")};
+    if (!ParseNumber(*factor, &value)) {
+      return UsageError{absl::StrCat("--edge-length-factor must be a number, got '", *factor, "'")};
+    }
+    if (auto e = CheckOptionFlag("--edge-length-factor", "edit_options.edge_length_factor", value)) {
+      return e;
     }
     request->mutable_edit_options()->set_edge_length_factor(value);
   }
   if (auto iterations = a.Get("--remesh-iterations")) {
     int n = 0;
-    if (!absl::SimpleAtoi(*iterations, &n) || n < 0) {
+    if (!absl::SimpleAtoi(*iterations, &n)) {
       return UsageError{
-          absl::StrCat("--remesh-iterations must be an integer >= 0, got '", *iterations, "'")};
+          absl::StrCat("--remesh-iterations must be an integer, got '", *iterations, "'")};
+    }
+    if (auto e = CheckOptionFlag("--remesh-iterations", "edit_options.remesh_iterations", n)) {
+      return e;
     }
     request->mutable_edit_options()->set_remesh_iterations(n);
   }
@@ -704,7 +722,8 @@ usage:
       --add-blends R: new blends of radius R on edges sharper than --sharp-angle
       (default 30 degrees). --patches: blend patch ids as segment reports them
       for the same INPUT and options (default: every blend). --edge-length-factor,
-      --remesh-iterations: the re-triangulated zone (server defaults 1 and 3).
+      --remesh-iterations: the re-triangulated zone (server defaults 1 and 3,
+      ranges [0.1, 10] and [0, 20]).
       --quantization-bits defaults to 0 here (lossless), so that the mesh outside
       the edit keeps its exact coordinates. Impossible edits (not a blend, no two
       supports, a radius the ball no longer fits) fail with nothing written.

@@ -220,7 +220,14 @@ TEST(EditCommandUsageTest, BadCommandLinesAreUsageErrors) {
       {{"edit", "in.ply", "--out", "o", "--sharpen", "--patches", "3,x"},
        "--patches must be patch ids like 6,7,12, got '3,x'"},
       {{"edit", "in.ply", "--out", "o", "--sharpen", "--remesh-iterations", "-1"},
-       "--remesh-iterations must be an integer >= 0"},
+       "--remesh-iterations: edit_options.remesh_iterations must be an integer in [0, 20], "
+       "got -1"},
+      {{"edit", "in.ply", "--out", "o", "--sharpen", "--remesh-iterations", "30"},
+       "--remesh-iterations: edit_options.remesh_iterations must be an integer in [0, 20], "
+       "got 30"},
+      {{"edit", "in.ply", "--out", "o", "--sharpen", "--edge-length-factor", "20"},
+       "--edge-length-factor: edit_options.edge_length_factor must be a finite number in "
+       "[0.1, 10], got 20"},
       {{"edit", "in.ply", "--out", "o", "--sharpen", "--option", "no.such=1"}, "no.such"},
   };
   for (const Case& c : cases) {
