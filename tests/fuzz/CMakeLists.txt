@@ -41,7 +41,8 @@ if(BLENDSEG_BUILD_FUZZERS)
   # slot stays poisoned (a false use-after-poison in fuzz_make_seeds).
   foreach(lib blendseg_patches blendseg_curvature blendseg_labelling
           blendseg_superfacets blendseg_superfacet_labelling blendseg_fitting
-          blendseg_refinement blendseg_blend_fitting blendseg_editing blendseg_pipeline)
+          blendseg_refinement blendseg_blend_fitting blendseg_option_ranges blendseg_editing
+          blendseg_pipeline)
     if(TARGET ${lib})
       target_compile_options(${lib} PRIVATE -O0 -fsanitize=address)
     endif()
