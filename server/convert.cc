@@ -549,6 +549,8 @@ absl::StatusOr<EditSpec> EditSpecFromProto(const v1::EditRequest& request) {
       break;
     case v1::EditRequest::kRadiusProfile:
       spec.operation = EditOperation::kRadiusProfile;
+      BLENDSEG_RETURN_IF_ERROR(CheckProfileSize(
+          static_cast<size_t>(request.radius_profile().samples_size()), "radius_profile.samples"));
       spec.profile = ProfileFromProto(request.radius_profile().samples());
       break;
     case v1::EditRequest::kSharpen:
@@ -557,6 +559,10 @@ absl::StatusOr<EditSpec> EditSpecFromProto(const v1::EditRequest& request) {
     case v1::EditRequest::kAddBlends: {
       spec.operation = EditOperation::kAddBlends;
       const v1::AddBlends& add = request.add_blends();
+      if (add.profile_size() > 0) {
+        BLENDSEG_RETURN_IF_ERROR(
+            CheckProfileSize(static_cast<size_t>(add.profile_size()), "add_blends.profile"));
+      }
       spec.profile = ProfileFromProto(add.profile());
       spec.radius = add.radius();
       if (add.has_sharp_angle()) spec.sharp_angle = add.sharp_angle();
@@ -567,7 +573,9 @@ absl::StatusOr<EditSpec> EditSpecFromProto(const v1::EditRequest& request) {
           "operation ", static_cast<int>(request.operation_case()), " is unknown"));
   }
   if (spec.operation != EditOperation::kAddBlends) {
-    // A uint32 id above 2^31 - 1 has no int32 patch id; the rest are lib's.
+    // Counted before anything is allocated; a uint32 id above 2^31 - 1 has
+    // no int32 patch id; the rest of the rules are lib's.
+    BLENDSEG_RETURN_IF_ERROR(CheckPatchIdCount(static_cast<size_t>(request.patch_ids_size())));
     std::vector<int32_t>& ids = spec.patch_ids;
     ids.reserve(static_cast<size_t>(request.patch_ids_size()));
     for (int i = 0; i < request.patch_ids_size(); ++i) {

@@ -22,11 +22,7 @@ absl::Status CheckPositive(double value, const char* field) {
 
 // CheckProfile: the rules of blendseg.v1.RadiusProfileEdit.samples.
 absl::Status CheckProfile(const std::vector<RadiusSample>& profile, const char* field) {
-  if (profile.size() < 2 || profile.size() > kMaxProfileSamples) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        field, " needs at least 2 samples (t = 0 and t = 1 for a linear ramp) and at most ",
-        kMaxProfileSamples, ", got ", profile.size()));
-  }
+  if (absl::Status s = CheckProfileSize(profile.size(), field); !s.ok()) return s;
   for (size_t i = 0; i < profile.size(); ++i) {
     const RadiusSample& sample = profile[i];
     if (!(sample.t >= 0.0 && sample.t <= 1.0)) {
@@ -49,11 +45,7 @@ absl::Status CheckProfile(const std::vector<RadiusSample>& profile, const char* 
 // CheckPatchIds: at most kMaxEditPatchIds ids, none negative or repeated.
 // Sorting (id, index) pairs finds the first repeat in O(n log n).
 absl::Status CheckPatchIds(const std::vector<int32_t>& ids) {
-  if (ids.size() > kMaxEditPatchIds) {
-    return absl::InvalidArgumentError(absl::StrCat("patch_ids has ", ids.size(),
-                                                   " ids, more than the limit of ",
-                                                   kMaxEditPatchIds));
-  }
+  if (absl::Status s = CheckPatchIdCount(ids.size()); !s.ok()) return s;
   std::vector<std::pair<int32_t, size_t>> sorted(ids.size());
   for (size_t i = 0; i < ids.size(); ++i) {
     if (ids[i] < 0) {
@@ -81,6 +73,20 @@ absl::Status CheckPatchIds(const std::vector<int32_t>& ids) {
 }
 
 }  // namespace
+
+absl::Status CheckPatchIdCount(size_t count) {
+  if (count <= kMaxEditPatchIds) return absl::OkStatus();
+  return absl::InvalidArgumentError(absl::StrCat("patch_ids has ", count,
+                                                 " ids, more than the limit of ",
+                                                 kMaxEditPatchIds));
+}
+
+absl::Status CheckProfileSize(size_t count, const char* field) {
+  if (count >= 2 && count <= kMaxProfileSamples) return absl::OkStatus();
+  return absl::InvalidArgumentError(absl::StrCat(
+      field, " needs at least 2 samples (t = 0 and t = 1 for a linear ramp) and at most ",
+      kMaxProfileSamples, ", got ", count));
+}
 
 absl::Status ValidateEditSpec(const EditSpec& spec) {
   switch (spec.operation) {

@@ -31,6 +31,12 @@ inline constexpr size_t kMaxProfileSamples = 10000;
 // patch_ids[0]").
 absl::Status ValidateEditSpec(const EditSpec& spec);
 
+// CheckPatchIdCount and CheckProfileSize are ValidateEditSpec's count rules
+// alone, for a caller that checks a count before it converts the entries
+// (the server, so that a huge request allocates nothing).
+absl::Status CheckPatchIdCount(size_t count);
+absl::Status CheckProfileSize(size_t count, const char* field);
+
 // ValidateEditOptions checks every option against its row of
 // EditOptionRanges() (pipeline/option_ranges.h); INVALID_ARGUMENT naming
 // the first option out of range, e.g. "edit_options.remesh_iterations must

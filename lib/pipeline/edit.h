@@ -23,8 +23,9 @@ struct EditRunResult {
 
 // RunEdit segments `input` with `segment_options`, applies `spec` with
 // EditBlends, then segments the edited mesh with the same options. The
-// segmentation's outputs (per-face arrays) follow `outputs`. Errors: those
-// of RunSegmentation and EditBlends; INVALID_ARGUMENT when the input needed
+// segmentation's outputs (per-face arrays) follow `outputs`. The spec and
+// both options are validated before the first segmentation (a bad request
+// fails at once). Errors: those of RunSegmentation and EditBlends; INVALID_ARGUMENT when the input needed
 // a repair that changes its faces (editing keeps untouched faces exactly,
 // so it works on the mesh as sent).
 absl::StatusOr<EditRunResult> RunEdit(const Mesh& input, const SegmentOptions& segment_options,

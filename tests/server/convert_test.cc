@@ -196,6 +196,34 @@ TEST(OptionsFromProtoTest, OutOfRangeValuesNameTheOption) {
                        HasSubstr("curvature.neighbourhood_radius")));
 }
 
+// The server counts a request's ids and samples before it converts them,
+// with lib's rule (editing/edit_validation.h), and checks the rest with lib's
+// validator too: the same request gets the same answer from both.
+TEST(EditSpecFromProtoTest, CountsAreCheckedBeforeConversionWithLibsRule) {
+  v1::EditRequest request;
+  request.mutable_sharpen();
+  for (size_t id = 0; id <= kMaxEditPatchIds; ++id) request.add_patch_ids(static_cast<uint32_t>(id));
+  EXPECT_THAT(EditSpecFromProto(request),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       HasSubstr(std::string(CheckPatchIdCount(kMaxEditPatchIds + 1).message()))));
+  request.clear_patch_ids();
+  // add_blends ignores the ids, however many.
+  request.mutable_add_blends()->set_radius(1);
+  for (size_t id = 0; id <= kMaxEditPatchIds; ++id) request.add_patch_ids(0);
+  EXPECT_THAT(EditSpecFromProto(request), IsOk());
+  request.clear_patch_ids();
+  v1::RadiusProfileEdit* profile = request.mutable_radius_profile();
+  for (size_t i = 0; i <= kMaxProfileSamples; ++i) {
+    v1::RadiusSample* sample = profile->add_samples();
+    sample->set_t(static_cast<double>(i) / static_cast<double>(kMaxProfileSamples));
+    sample->set_radius(1);
+  }
+  EXPECT_THAT(EditSpecFromProto(request),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       HasSubstr("radius_profile.samples needs at least 2 samples (t = 0 and t = 1 "
+                                 "for a linear ramp) and at most 10000, got 10001")));
+}
+
 TEST(OptionsToProtoTest, SetsEveryFieldAndRoundTrips) {
   const v1::SegmentOptions proto = OptionsToProto(SegmentOptions{});
   EXPECT_TRUE(proto.curvature().has_neighbourhood_radius());
