@@ -492,7 +492,15 @@ int CmdInfo(const std::vector<std::string>& args, const CliStreams& s) {
   s.out << "stages    " << absl::StrJoin(stages, ", ") << '\n'
         << "default options (set with --option NAME=VALUE):\n";
   for (const OptionValue& v : ListOptionValues(info->default_options())) {
-    s.out << "  " << v.path << " = " << v.value << '\n';
+    s.out << "  " << v.path << " = " << v.value;
+    // The accepted range, from the lib's table (enums and bools show their
+    // names instead).
+    const OptionRange* range = FindOptionRange(v.path);
+    double number = 0;
+    if (range != nullptr && absl::SimpleAtod(v.value, &number)) {
+      s.out << "  range " << RangeText(*range);
+    }
+    s.out << '\n';
   }
   return kExitOk;
 }

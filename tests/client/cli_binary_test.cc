@@ -215,7 +215,9 @@ TEST_F(CliBinaryTest, HealthAndInfoExitZero) {
   EXPECT_THAT(r.out, HasSubstr("SERVING"));
   r = Blendseg({"info", "--server", Target()});
   EXPECT_EQ(r.code, 0) << r.err;
-  EXPECT_THAT(r.out, HasSubstr("curvature.neighbourhood_radius = "));
+  EXPECT_THAT(r.out, HasSubstr("curvature.neighbourhood_radius = 2.5  range (0, 10]\n"));
+  EXPECT_THAT(r.out, HasSubstr("refinement.normal_tolerance = 0.2  range (0, pi/2)\n"));
+  EXPECT_THAT(r.out, HasSubstr("blend_fitting.alternate = false\n"));
 }
 
 TEST_F(CliBinaryTest, RoundRobinOverADnsTargetReachesTheServer) {
