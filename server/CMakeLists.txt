@@ -9,6 +9,7 @@ add_library(blendseg_server_lib STATIC
   memory_guard.cc
   metrics.cc
   service.cc
+  write_watchdog.cc
   server.cc)
 target_include_directories(blendseg_server_lib PUBLIC ${PROJECT_SOURCE_DIR})
 # Debian's prometheus-cpp-dev: prometheus-cpp::pull is the HTTP endpoint

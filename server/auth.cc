@@ -10,6 +10,9 @@
 
 #include <sys/stat.h>
 
+#include <grpc/grpc.h>
+#include <grpc/grpc_security.h>
+
 #include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
@@ -42,7 +45,119 @@ bool IsVisibleAscii(std::string_view text) {
   return true;
 }
 
+// The state of the C auth-metadata processor.
+struct ProcessorState {
+  std::shared_ptr<const TokenAuthenticator> authenticator;
+  RefusedCallback on_refused;
+};
+
+std::string_view View(const grpc_slice& slice) {
+  return std::string_view(reinterpret_cast<const char*>(GRPC_SLICE_START_PTR(slice)),
+                          GRPC_SLICE_LENGTH(slice));
+}
+
+// CheckCallMetadata is the token check on a call's headers: its :path
+// (stored in `path`) and its authorization entries.
+absl::Status CheckCallMetadata(const TokenAuthenticator& authenticator, const grpc_metadata* md,
+                               size_t num_md, std::optional<std::string_view>& path) {
+  std::optional<std::string_view> authorization;
+  int authorization_entries = 0;
+  for (size_t i = 0; i < num_md; ++i) {
+    const std::string_view key = View(md[i].key);
+    if (key == ":path") path = View(md[i].value);
+    if (key == kAuthorizationKey) {
+      ++authorization_entries;
+      authorization = View(md[i].value);
+    }
+  }
+  if (path.has_value() && IsOpenMethod(*path)) return absl::OkStatus();
+  if (authorization_entries > 1) {
+    return absl::UnauthenticatedError("more than one authorization metadata entry");
+  }
+  return authenticator.CheckValue(authorization);
+}
+
+// ProcessMetadata is the processor's entry point. It answers at once (the
+// check is a few comparisons), which gRPC allows from inside `process`.
+void ProcessMetadata(void* state, grpc_auth_context* /*context*/, const grpc_metadata* md,
+                     size_t num_md, grpc_process_auth_metadata_done_cb done, void* user_data) {
+  const ProcessorState& processor = *static_cast<ProcessorState*>(state);
+  std::optional<std::string_view> path;
+  const absl::Status status = CheckCallMetadata(*processor.authenticator, md, num_md, path);
+  if (!status.ok() && processor.on_refused) processor.on_refused(path.value_or(""), status);
+  // Nothing is consumed: the service checks the token again (the same
+  // answer), so that it is safe without these credentials too.
+  const std::string message(status.message());
+  done(user_data, nullptr, 0, nullptr, 0,
+       status.ok() ? GRPC_STATUS_OK : GRPC_STATUS_UNAUTHENTICATED,
+       status.ok() ? nullptr : message.c_str());
+}
+
+void DestroyProcessor(void* state) { delete static_cast<ProcessorState*>(state); }
+
+// CCredentials are listening credentials built from gRPC's C credentials,
+// which take a processor on plaintext ports as well as TLS ones.
+class CCredentials final : public grpc::ServerCredentials {
+ public:
+  CCredentials(grpc_server_credentials* credentials, bool insecure)
+      : credentials_(credentials), insecure_(insecure) {}
+  ~CCredentials() override { grpc_server_credentials_release(credentials_); }
+
+  void SetAuthMetadataProcessor(
+      const std::shared_ptr<grpc::AuthMetadataProcessor>& /*processor*/) override {}
+
+ private:
+  int AddPortToServer(const std::string& addr, grpc_server* server) override {
+    return grpc_server_add_http2_port(server, addr.c_str(), credentials_);
+  }
+  bool IsInsecure() const override { return insecure_; }
+
+  grpc_server_credentials* const credentials_;
+  const bool insecure_;
+};
+
+constexpr std::string_view kOpenServices[] = {
+    "/grpc.health.v1.Health/",
+    "/grpc.reflection.v1alpha.ServerReflection/",
+    "/grpc.reflection.v1.ServerReflection/",
+};
+
 }  // namespace
+
+bool IsOpenMethod(std::string_view path) {
+  for (const std::string_view prefix : kOpenServices) {
+    if (path.size() > prefix.size() && path.substr(0, prefix.size()) == prefix) return true;
+  }
+  return false;
+}
+
+std::shared_ptr<grpc::ServerCredentials> TokenCheckingCredentials(
+    const TransportSecurity& security, std::shared_ptr<const TokenAuthenticator> authenticator,
+    RefusedCallback on_refused) {
+  grpc_init();  // the C credentials need gRPC initialised; CCredentials keeps it so
+  const bool insecure = security.cert_chain_pem.empty();
+  grpc_server_credentials* credentials = nullptr;
+  if (insecure) {
+    credentials = grpc_insecure_server_credentials_create();
+  } else {
+    grpc_ssl_pem_key_cert_pair pair{security.private_key_pem.c_str(),
+                                    security.cert_chain_pem.c_str()};
+    credentials = grpc_ssl_server_credentials_create_ex(
+        security.client_ca_pem.empty() ? nullptr : security.client_ca_pem.c_str(), &pair, 1,
+        security.client_ca_pem.empty()
+            ? GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE
+            : GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY,
+        nullptr);
+  }
+  grpc_auth_metadata_processor processor{};
+  processor.process = &ProcessMetadata;
+  processor.destroy = &DestroyProcessor;
+  processor.state = new ProcessorState{std::move(authenticator), std::move(on_refused)};
+  grpc_server_credentials_set_auth_metadata_processor(credentials, processor);
+  auto result = std::make_shared<CCredentials>(credentials, insecure);
+  grpc_shutdown();
+  return result;
+}
 
 absl::StatusOr<std::string> ReadCredentialFile(const std::string& path) {
   struct stat info {};

@@ -4,12 +4,15 @@
 #ifndef BLENDSEG_SERVER_AUTH_H_
 #define BLENDSEG_SERVER_AUTH_H_
 
+#include <functional>
 #include <map>
+#include <memory>
 #include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
 
+#include <grpcpp/security/server_credentials.h>
 #include <grpcpp/support/string_ref.h>
 
 #include "absl/status/status.h"
@@ -56,6 +59,38 @@ class TokenAuthenticator {
  private:
   std::vector<std::string> tokens_;
 };
+
+// IsOpenMethod tells the methods that need no token: grpc.health.v1 (probes)
+// and server reflection. `path` is a call's HTTP/2 :path,
+// "/package.Service/Method".
+bool IsOpenMethod(std::string_view path);
+
+// TransportSecurity is what TokenCheckingCredentials listens with: PEM
+// contents, all empty = plaintext; `client_ca_pem` non-empty = mutual TLS.
+struct TransportSecurity {
+  std::string cert_chain_pem;
+  std::string private_key_pem;
+  std::string client_ca_pem;
+};
+
+// TokenCheckingCredentials returns listening credentials (plaintext or TLS
+// as `security` says) that check every call's bearer token with
+// `authenticator` before the call reaches the server: gRPC runs the check
+// in its server-auth filter when the call's headers arrive, before it reads
+// the request message, and refuses a call without an accepted token
+// (UNAUTHENTICATED, `authenticator`'s message) with a RST_STREAM, so an
+// unauthenticated caller can make the server buffer no more of its request
+// than the HTTP/2 flow-control window. Calls to IsOpenMethod paths pass
+// unchecked. This is gRPC's C auth-metadata processor, which gRPC 1.51 runs
+// on plaintext ports too (its C++ InsecureServerCredentials() refuses a
+// processor, which is why the credentials are built from the C ones here).
+// SetAuthMetadataProcessor on the result is ignored: the processor is set.
+// `on_refused` (may be empty) is called, on a gRPC thread, with the :path
+// and the status of every call refused, since no handler sees those calls.
+using RefusedCallback = std::function<void(std::string_view path, const absl::Status& status)>;
+std::shared_ptr<grpc::ServerCredentials> TokenCheckingCredentials(
+    const TransportSecurity& security, std::shared_ptr<const TokenAuthenticator> authenticator,
+    RefusedCallback on_refused = nullptr);
 
 }  // namespace blendseg::server
 

@@ -4,6 +4,8 @@
 //          [--max-message-bytes N] [--max-faces N] [--max-memory BYTES]
 //          [--shutdown-grace-ms N]
 //          [--max-connection-age-ms N [--max-connection-age-grace-ms N]]
+//          [--max-concurrent-streams N] [--keepalive-time-ms N]
+//          [--keepalive-timeout-ms N] [--max-write-stall-ms N]
 //          [--tls-cert FILE --tls-key FILE [--tls-client-ca FILE]]
 //          [--auth-token-file FILE] [--metrics-listen HOST:PORT]
 //          [--log-level LEVEL]
@@ -73,6 +75,14 @@ constexpr char kUsage[] =
     "                             after that GOAWAY, how long calls in flight may still\n"
     "                             take before the connection is closed (default: as long\n"
     "                             as they need)\n"
+    "  --max-concurrent-streams N calls one connection may have open at once; the\n"
+    "                             client queues the rest (default 32)\n"
+    "  --keepalive-time-ms N      ping every connection every N ms (default 60000)...\n"
+    "  --keepalive-timeout-ms N   ...and close it when no answer comes within this\n"
+    "                             (default 20000), ending the calls of a dead peer\n"
+    "  --max-write-stall-ms N     cancel a Segment/Edit call whose result waited this\n"
+    "                             long for the client to read it, freeing its memory;\n"
+    "                             0 = never (default 30000)\n"
     "\n"
     "Security (files are read once, at start):\n"
     "  --tls-cert FILE --tls-key FILE\n"
@@ -82,8 +92,9 @@ constexpr char kUsage[] =
     "                             to this PEM CA bundle (needs --tls-cert/--tls-key)\n"
     "  --auth-token-file FILE     accepted bearer tokens, one per line; every\n"
     "                             blendseg.v1 call must send 'authorization: Bearer\n"
-    "                             <token>' (else UNAUTHENTICATED). grpc.health.v1 and\n"
-    "                             reflection stay open for probes and tools\n"
+    "                             <token>' (else UNAUTHENTICATED, checked on the call's\n"
+    "                             headers, before its request is read). grpc.health.v1\n"
+    "                             and reflection stay open for probes and tools\n"
     "\n"
     "Observability:\n"
     "  --metrics-listen HOST:PORT Prometheus metrics at http://HOST:PORT/metrics; port 0\n"
@@ -218,6 +229,22 @@ bool ParseFlags(int argc, char** argv, Flags* flags, std::string* error) {
       const auto v = ParseInt<int64_t>(value, 0, 2147483647);
       if (!v) return bad_value("an integer in 0..2147483647");
       config.max_connection_age_grace = std::chrono::milliseconds(*v);
+    } else if (name == "max-concurrent-streams") {
+      if (!take_value()) return false;
+      const auto v = ParseInt<int>(value, 1, 1'000'000);
+      if (!v) return bad_value("an integer in 1..1000000");
+      config.max_concurrent_streams = *v;
+    } else if (name == "keepalive-time-ms" || name == "keepalive-timeout-ms") {
+      if (!take_value()) return false;
+      const auto v = ParseInt<int64_t>(value, 1, 2147483647);
+      if (!v) return bad_value("an integer in 1..2147483647");
+      (name == "keepalive-time-ms" ? config.keepalive_time : config.keepalive_timeout) =
+          std::chrono::milliseconds(*v);
+    } else if (name == "max-write-stall-ms") {
+      if (!take_value()) return false;
+      const auto v = ParseInt<int64_t>(value, 0, 86'400'000);
+      if (!v) return bad_value("an integer in 0..86400000");
+      config.max_write_stall = std::chrono::milliseconds(*v);
     } else if (name == "tls-cert" || name == "tls-key" || name == "tls-client-ca" ||
                name == "auth-token-file") {
       if (!take_value()) return false;

@@ -4,6 +4,8 @@
 #include <condition_variable>
 #include <limits>
 #include <mutex>
+#include <string>
+#include <string_view>
 #include <thread>
 #include <utility>
 
@@ -76,10 +78,52 @@ absl::Status ValidateConfig(const ServerConfig& config) {
                                                    kMaxChannelArgMs, " ms, got ",
                                                    config.max_connection_age_grace->count()));
   }
+  if (config.max_concurrent_streams < 1) {
+    return absl::InvalidArgumentError(absl::StrCat("max_concurrent_streams must be >= 1, got ",
+                                                   config.max_concurrent_streams));
+  }
+  for (const auto& [name, value] :
+       {std::pair<const char*, std::chrono::milliseconds>{"keepalive_time", config.keepalive_time},
+        {"keepalive_timeout", config.keepalive_timeout},
+        {"keepalive_min_client_ping", config.keepalive_min_client_ping}}) {
+    if (value.count() < 1 || value.count() > kMaxChannelArgMs) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(name, " must be in 1..", kMaxChannelArgMs, " ms, got ", value.count()));
+    }
+  }
+  if (config.max_write_stall.count() < 0) {
+    return absl::InvalidArgumentError(absl::StrCat("max_write_stall must be >= 0 ms, got ",
+                                                   config.max_write_stall.count()));
+  }
   return absl::OkStatus();
 }
 
-std::shared_ptr<grpc::ServerCredentials> ServerCredentialsFor(const TlsConfig& tls) {
+// MethodName is the method of a :path ("/pkg.Service/Method" -> "Method").
+std::string_view MethodName(std::string_view path) {
+  const size_t slash = path.rfind('/');
+  return slash == std::string_view::npos ? path : path.substr(slash + 1);
+}
+
+// ServerCredentialsFor: with tokens, credentials whose processor refuses a
+// call without a token before its request is read (auth.h); those calls
+// get the request log line and metrics that the service gives the others.
+std::shared_ptr<grpc::ServerCredentials> ServerCredentialsFor(
+    const ServerConfig& config, std::shared_ptr<ServerMetrics> metrics) {
+  const TlsConfig& tls = config.tls;
+  if (!config.auth_tokens.empty()) {
+    TransportSecurity security;
+    security.cert_chain_pem = tls.cert_chain_pem;
+    security.private_key_pem = tls.private_key_pem;
+    security.client_ca_pem = tls.client_ca_pem;
+    auto on_refused = [metrics](std::string_view path, const absl::Status& status) {
+      const std::string_view rpc = MethodName(path);
+      spdlog::info("rpc={} status={} (refused on its headers) msg=\"{}\"", rpc,
+                   absl::StatusCodeToString(status.code()), std::string(status.message()));
+      metrics->RecordRequest(rpc, status.code(), 0.0);
+    };
+    return TokenCheckingCredentials(
+        security, std::make_shared<TokenAuthenticator>(config.auth_tokens), on_refused);
+  }
   if (!tls.enabled()) return grpc::InsecureServerCredentials();
   grpc::SslServerCredentialsOptions options(
       tls.client_ca_pem.empty() ? GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE
@@ -87,6 +131,22 @@ std::shared_ptr<grpc::ServerCredentials> ServerCredentialsFor(const TlsConfig& t
   options.pem_root_certs = tls.client_ca_pem;
   options.pem_key_cert_pairs.push_back({tls.private_key_pem, tls.cert_chain_pem});
   return grpc::SslServerCredentials(options);
+}
+
+// AddKeepaliveArguments makes the server ping idle connections and close
+// those whose peer does not answer, and accept the clients' own pings.
+void AddKeepaliveArguments(const ServerConfig& config, grpc::ServerBuilder* builder) {
+  builder->AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS,
+                              static_cast<int>(config.keepalive_time.count()));
+  builder->AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS,
+                              static_cast<int>(config.keepalive_timeout.count()));
+  // Also when no call is open: an idle connection to a dead peer is closed.
+  builder->AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  // Clients that ping (client keepalive) are not sent GOAWAY too_many_pings
+  // unless they ping more often than this.
+  builder->AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS,
+                              static_cast<int>(config.keepalive_min_client_ping.count()));
+  builder->AddChannelArgument(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
 }
 
 const char* SecurityName(const ServerConfig& config) {
@@ -184,10 +244,13 @@ absl::StatusOr<std::unique_ptr<BlendSegServer>> BlendSegServer::Start(const Serv
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(config.listen, ServerCredentialsFor(config.tls), &impl->port);
+  builder.AddListeningPort(config.listen, ServerCredentialsFor(config, impl->metrics),
+                           &impl->port);
   builder.RegisterService(impl->service.get());
   builder.SetMaxReceiveMessageSize(static_cast<int>(config.max_message_bytes));
   builder.SetMaxSendMessageSize(static_cast<int>(config.max_message_bytes));
+  builder.AddChannelArgument(GRPC_ARG_MAX_CONCURRENT_STREAMS, config.max_concurrent_streams);
+  AddKeepaliveArguments(config, &builder);
   if (config.max_connection_age.count() > 0) {
     builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_MS,
                                static_cast<int>(config.max_connection_age.count()));

@@ -69,6 +69,25 @@ struct ServerConfig {
   // (blendseg-server defaults it from the cgroup memory limit.)
   uint64_t max_memory_bytes = 0;
 
+  // Streams one client connection may have open at once (HTTP/2
+  // SETTINGS_MAX_CONCURRENT_STREAMS); a client queues the calls beyond it
+  // until a stream ends. Bounds what one connection can make the server
+  // hold; >= 1.
+  int max_concurrent_streams = 32;
+  // The server pings every connection every keepalive_time, calls or not,
+  // and closes it when no answer comes within keepalive_timeout, so that
+  // the calls of a peer that is gone (host down, network cut: no FIN ever
+  // comes) end and free what they hold. Clients may ping as often as every
+  // keepalive_min_client_ping without being sent GOAWAY too_many_pings.
+  std::chrono::milliseconds keepalive_time{60'000};
+  std::chrono::milliseconds keepalive_timeout{20'000};
+  std::chrono::milliseconds keepalive_min_client_ping{10'000};
+  // A Segment or Edit call whose write has waited this long for the client
+  // to take it (a full flow-control window: the client stopped reading) is
+  // cancelled, so that it cannot hold its memory reservation and its
+  // stream forever; 0 = no limit.
+  std::chrono::milliseconds max_write_stall{30'000};
+
   // HOST:PORT of the Prometheus endpoint (http://HOST:PORT/metrics); empty
   // = none. Port 0 picks a free port (see BlendSegServer::metrics_port()).
   std::string metrics_listen;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <deque>
 #include <exception>
 #include <functional>
@@ -11,6 +12,7 @@
 #include <new>
 #include <optional>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -127,6 +129,19 @@ struct StreamCall {
   bool finish_started = false;
   absl::Status final_status;
 
+  // The call's context, for the write watchdog's TryCancel; null once
+  // OnDone ran. `writes_started` numbers the writes, so that a watchdog
+  // report of an earlier write is told from the write in flight.
+  grpc::CallbackServerContext* context = nullptr;
+  uint64_t writes_started = 0;
+  uint64_t write_watch = 0;  // the watchdog's id of the write in flight
+  bool stalled = false;      // the watchdog cancelled the call
+  // While the watchdog calls TryCancel (outside `mu`), OnDone waits for it
+  // (the context must outlive TryCancel), unless OnDone runs inside it.
+  bool cancelling = false;
+  std::thread::id cancelling_thread;
+  std::condition_variable cancel_done;
+
   CancelToken cancel;
   // Set when the server (shutting down past its grace period), not the
   // client, cancelled the job: the call then ends UNAVAILABLE, which clients
@@ -141,7 +156,9 @@ struct StreamCall {
   // may notice much later.
   std::optional<Clock::time_point> cancelled_at;
   // The job's share of the memory budget, from before it is queued until
-  // Complete(); only the thread that owns the job touches it.
+  // the call finishes (FinishLocked): the result parts the job made stay in
+  // `pending` until the client took them or the call broke. Touched by the
+  // thread that owns the job, then, once job_done is set, under `mu`.
   MemoryGuard::Reservation memory;
 
   // For the request log line.
@@ -191,6 +208,13 @@ class StreamReactor final : public grpc::ServerWriteReactor<Response> {
   // FinishLocked marks the call finishing and returns the status to Finish
   // with; the caller calls Finish outside the mutex.
   static grpc::Status FinishLocked(Call& call);
+  // BeginWriteLocked moves the next pending response into `in_flight` and
+  // has the write watchdog watch it; the caller then calls StartWrite
+  // outside the mutex.
+  static void BeginWriteLocked(const std::shared_ptr<Call>& call);
+  // CancelStalled is the watchdog's report that write number `write` has
+  // waited too long: cancels the call if that write is still in flight.
+  static void CancelStalled(const std::shared_ptr<Call>& call, uint64_t write);
 
   std::shared_ptr<Call> call_;
 };
@@ -203,6 +227,7 @@ StreamReactor<Response>::StreamReactor(BlendSegServiceImpl* service,
   call_->service = service;
   call_->rpc = rpc;
   call_->reactor = this;
+  call_->context = context;
   call_->id = service->NextRequestId();
   call_->peer = context->peer();
 
@@ -314,9 +339,7 @@ void StreamReactor<Response>::Post(const std::shared_ptr<Call>& call, Response r
       pending.push_back(std::move(response));
     }
     if (!call->writing) {
-      call->writing = true;
-      call->in_flight = std::move(pending.front());
-      pending.pop_front();
+      BeginWriteLocked(call);
       reactor = call->reactor;
     }
   }
@@ -326,8 +349,48 @@ void StreamReactor<Response>::Post(const std::shared_ptr<Call>& call, Response r
 }
 
 template <typename Response>
+void StreamReactor<Response>::BeginWriteLocked(const std::shared_ptr<Call>& call) {
+  call->writing = true;
+  call->in_flight = std::move(call->pending.front());
+  call->pending.pop_front();
+  const uint64_t write = ++call->writes_started;
+  call->write_watch = call->service->write_watchdog_.Watch(
+      [call, write] { CancelStalled(call, write); });
+}
+
+template <typename Response>
+void StreamReactor<Response>::CancelStalled(const std::shared_ptr<Call>& call, uint64_t write) {
+  grpc::CallbackServerContext* context = nullptr;
+  {
+    std::lock_guard<std::mutex> lock(call->mu);
+    if (call->reactor == nullptr || !call->writing || call->writes_started != write) return;
+    call->stalled = true;
+    call->cancelling = true;
+    call->cancelling_thread = std::this_thread::get_id();
+    context = call->context;
+  }
+  spdlog::warn("req={} rpc={} peer={}: a result write waited {} ms for the client to read; "
+               "cancelling the call",
+               call->id, call->rpc, call->peer, call->service->write_watchdog_.limit().count());
+  context->TryCancel();
+  {
+    std::lock_guard<std::mutex> lock(call->mu);
+    call->cancelling = false;
+  }
+  call->cancel_done.notify_all();
+}
+
+template <typename Response>
 grpc::Status StreamReactor<Response>::FinishLocked(Call& call) {
   call.finish_started = true;
+  // The job is done and nothing is left to send: its memory is free for
+  // others, before the client can see the status and send its next call.
+  call.memory.Release();
+  if (call.stalled) {
+    call.final_status = absl::CancelledError(absl::StrCat(
+        "the client read nothing for ", call.service->write_watchdog_.limit().count(),
+        " ms while a result part waited (server's max write stall); call cancelled"));
+  }
   call.service->RecordFinished(call.id, call.rpc, call.peer, call.final_status, call.faces,
                                MsSince(call.received), call.timings);
   return ToGrpcStatus(call.final_status);
@@ -335,8 +398,7 @@ grpc::Status StreamReactor<Response>::FinishLocked(Call& call) {
 
 template <typename Response>
 void StreamReactor<Response>::Complete(const std::shared_ptr<Call>& call, absl::Status status) {
-  // The job has ended, however it ended: its memory is free for others.
-  call->memory.Release();
+  // The memory stays reserved until FinishLocked: parts may still be queued.
   // The log and the metrics tell a deadline from a client that gave up.
   if (status.code() == absl::StatusCode::kCancelled && CancelledByDeadline(*call)) {
     status =
@@ -383,6 +445,8 @@ void StreamReactor<Response>::OnWriteDone(bool ok) {
   {
     std::lock_guard<std::mutex> lock(call_->mu);
     call_->writing = false;
+    call_->service->write_watchdog_.Unwatch(call_->write_watch);
+    call_->write_watch = 0;
     if (!ok) {
       // The stream is broken (client gone or cancelled); drop what is left
       // and finish once the job has stopped.
@@ -390,9 +454,7 @@ void StreamReactor<Response>::OnWriteDone(bool ok) {
       call_->pending.clear();
     }
     if (!call_->pending.empty()) {
-      call_->writing = true;
-      call_->in_flight = std::move(call_->pending.front());
-      call_->pending.pop_front();
+      BeginWriteLocked(call_);
       write = true;
     } else if (call_->job_done && !call_->finish_started) {
       grpc_status = FinishLocked(*call_);
@@ -406,8 +468,12 @@ void StreamReactor<Response>::OnWriteDone(bool ok) {
 template <typename Response>
 void StreamReactor<Response>::OnDone() {
   {
-    std::lock_guard<std::mutex> lock(call_->mu);
+    std::unique_lock<std::mutex> lock(call_->mu);
+    call_->cancel_done.wait(lock, [this] {
+      return !call_->cancelling || call_->cancelling_thread == std::this_thread::get_id();
+    });
     call_->reactor = nullptr;
+    call_->context = nullptr;
   }
   delete this;
 }
@@ -624,6 +690,7 @@ BlendSegServiceImpl::BlendSegServiceImpl(const ServerConfig& config, JobPool* po
       runner_(std::move(runner)),
       metrics_(metrics),
       memory_(memory),
+      write_watchdog_(config.max_write_stall),
       max_part_bytes_(static_cast<size_t>(
           std::min<int64_t>(static_cast<int64_t>(kDefaultMaxPartBytes),
                             config.max_message_bytes - kResponseEnvelopeBytes))) {}

@@ -21,6 +21,7 @@
 #include "server/memory_guard.h"
 #include "server/metrics.h"
 #include "server/server.h"
+#include "server/write_watchdog.h"
 
 namespace blendseg::server {
 
@@ -37,11 +38,12 @@ class BlendSegServiceImpl final : public v1::BlendSegService::CallbackService {
                       ServerMetrics* metrics, MemoryGuard* memory);
 
   // Every RPC first checks the bearer token when config.auth_tokens is set
-  // (UNAUTHENTICATED). The check is here rather than in an
-  // AuthMetadataProcessor because a processor only runs on TLS ports (a
-  // plaintext server behind a TLS-terminating proxy would silently accept
-  // anything) and cannot tell blendseg.v1 from grpc.health.v1, which must
-  // stay open for probes.
+  // (UNAUTHENTICATED). BlendSegServer's listening credentials make the same
+  // check earlier, when the call's headers arrive and before gRPC reads its
+  // request (TokenCheckingCredentials, server/auth.h: gRPC 1.51 runs that
+  // processor on plaintext ports as well as TLS ones, and it sees the
+  // call's :path, so health and reflection stay open); this one is for a
+  // service registered without them.
 
   // Segment checks the request (mesh present, raw lengths, face limit,
   // options, memory estimate), queues a job and streams Progress events and
@@ -97,6 +99,8 @@ class BlendSegServiceImpl final : public v1::BlendSegService::CallbackService {
   const SegmentRunner runner_;
   ServerMetrics* const metrics_;
   MemoryGuard* const memory_;
+  // Cancels the calls whose write waits longer than config.max_write_stall.
+  WriteWatchdog write_watchdog_;
   const size_t max_part_bytes_;
   std::atomic<bool> accepting_{true};
   std::atomic<uint64_t> next_request_id_{1};

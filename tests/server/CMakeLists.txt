@@ -95,3 +95,11 @@ blendseg_add_test(deadline_test
   SOURCES deadline_test.cc
   LIBS blendseg_server_lib blendseg_client_core
   LABELS server integration)
+
+# Loopback: a client that stops reading keeps its memory reservation until
+# the server's max write stall cancels its call; concurrent streams per
+# connection are capped.
+blendseg_add_test(stream_limits_test
+  SOURCES stream_limits_test.cc
+  LIBS blendseg_server_lib blendseg_client_core
+  LABELS server integration)

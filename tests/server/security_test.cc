@@ -4,6 +4,8 @@
 // connection library over loopback. The certificates come from a throwaway
 // PKI made with the openssl command line (test_certs.h).
 #include <atomic>
+#include <chrono>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <memory>
@@ -20,6 +22,8 @@
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "pipeline/segment.h"
 #include "server/auth.h"
+#include "server/counting_proxy.h"
+#include "server/metrics_scrape.h"
 #include "server/server.h"
 #include "server/test_certs.h"
 #include "server/test_support.h"
@@ -350,6 +354,83 @@ TEST_F(SecureServerTest, BearerTokenIsRequiredByEveryServiceRpcButNotByHealth) {
     EXPECT_THAT(c->Segment(CubeRequest()), IsOk()) << token;
   }
   EXPECT_EQ(runner_calls_->load(), 2);
+}
+
+// SendSegment sends `request` to Segment with the metadata
+// `authorization` (none when empty) and returns the call's status.
+grpc::Status SendSegment(int port, const v1::SegmentRequest& request,
+                         const std::string& authorization) {
+  grpc::ChannelArguments args;
+  args.SetMaxSendMessageSize(-1);
+  std::unique_ptr<v1::BlendSegService::Stub> stub = v1::BlendSegService::NewStub(
+      grpc::CreateCustomChannel(absl::StrCat("127.0.0.1:", port),
+                                grpc::InsecureChannelCredentials(), args));
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + kWaitLimit);
+  if (!authorization.empty()) context.AddMetadata("authorization", authorization);
+  std::unique_ptr<grpc::ClientReader<v1::SegmentResponse>> reader =
+      stub->Segment(&context, request);
+  v1::SegmentResponse response;
+  while (reader->Read(&response)) {
+  }
+  return reader->Finish();
+}
+
+TEST_F(SecureServerTest, UnauthenticatedCallIsRefusedBeforeItsRequestIsRead) {
+  ServerConfig config = LoopbackConfig();
+  config.auth_tokens = {"token"};
+  config.metrics_listen = "127.0.0.1:0";
+  ASSERT_NO_FATAL_FAILURE(Start(config));
+  // 64 MiB of request body (not a valid mesh: it never gets that far).
+  v1::SegmentRequest big;
+  big.mutable_mesh()->set_draco(std::string(64 << 20, 'x'));
+  // A client write that met a full socket (the proxy's) starts gRPC's TCP
+  // backup poller, which polls in 10 s steps; the last grpc_shutdown (in
+  // ~BlendSegServer) would then wait up to 10 s for it. Keep gRPC
+  // initialised for the rest of the binary instead.
+  static const auto* const keep_grpc_initialised = new grpc::GrpcLibraryCodegen();
+  (void)keep_grpc_initialised;
+  // The calls go through a proxy that counts what the client sent.
+  ::blendseg::testing::CountingProxy proxy(server_->port());
+  ASSERT_GT(proxy.port(), 0);
+  for (const char* authorization : {"", "Bearer wrong"}) {
+    const uint64_t sent_before = proxy.upstream_bytes();
+    const auto start = std::chrono::steady_clock::now();
+    const grpc::Status status = SendSegment(proxy.port(), big, authorization);
+    const uint64_t sent = proxy.upstream_bytes() - sent_before;
+    const double ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+            .count();
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAUTHENTICATED) << authorization;
+    const bool anonymous = *authorization == '\0';
+    EXPECT_THAT(status.error_message(), HasSubstr(anonymous ? "missing" : "not accepted"));
+    // The client sent no more of the body than the stream's initial HTTP/2
+    // window (gRPC 1.51 announces 4 MiB), which the server's transport
+    // drops as the stream is reset; not all 64 MiB into a message.
+    EXPECT_LT(sent, 8u << 20) << authorization;
+    std::printf("authorization '%s': refused in %.1f ms after %llu bytes sent\n", authorization,
+                ms, static_cast<unsigned long long>(sent));
+  }
+  EXPECT_EQ(runner_calls_->load(), 0);
+  // No handler saw them, but they are counted.
+  EXPECT_EQ(::blendseg::testing::SampleOf(
+                server_->metrics_port(),
+                ::blendseg::testing::RequestsSeries("Segment", "UNAUTHENTICATED")),
+            2);
+  // The connection and the server are fine for a caller with the token.
+  EXPECT_TRUE(SendSegment(proxy.port(), CubeRequest(), "Bearer token").ok());
+  EXPECT_EQ(runner_calls_->load(), 1);
+}
+
+TEST(OpenMethodTest, HealthAndReflectionAreOpenEverythingElseNeedsAToken) {
+  EXPECT_TRUE(IsOpenMethod("/grpc.health.v1.Health/Check"));
+  EXPECT_TRUE(IsOpenMethod("/grpc.health.v1.Health/Watch"));
+  EXPECT_TRUE(IsOpenMethod("/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo"));
+  EXPECT_TRUE(IsOpenMethod("/grpc.reflection.v1.ServerReflection/ServerReflectionInfo"));
+  EXPECT_FALSE(IsOpenMethod("/blendseg.v1.BlendSegService/Segment"));
+  EXPECT_FALSE(IsOpenMethod("/grpc.health.v1.Health/"));
+  EXPECT_FALSE(IsOpenMethod("/grpc.health.v1.HealthX/Check"));
+  EXPECT_FALSE(IsOpenMethod(""));
 }
 
 TEST_F(SecureServerTest, EditChecksTheTokenBeforeLookingAtTheRequest) {
