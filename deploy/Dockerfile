@@ -65,7 +65,7 @@ COPY --from=build /build/bin/blendseg-server /build/bin/blendseg /usr/local/bin/
 # Numeric, so that runtimes can verify runAsNonRoot without /etc/passwd.
 USER 10001:10001
 # 50051: gRPC; 9090: Prometheus /metrics when started with --metrics-listen
-# 0.0.0.0:9090 (deploy/k8s does).
+# HOST:9090 (none by default; deploy/k8s binds it to the pod's IP).
 EXPOSE 50051 9090
 HEALTHCHECK --interval=30s --timeout=5s --start-period=10s --retries=3 \
   CMD ["blendseg", "health", "--server", "127.0.0.1:50051", "--timeout", "3"]

@@ -79,9 +79,16 @@ spec:
             - --max-connection-age-ms=$(BLENDSEG_MAX_CONNECTION_AGE_MS)
             - --max-memory=$(BLENDSEG_MAX_MEMORY)
             # Must match the "metrics" container port and the prometheus.io
-            # annotations above.
-            - --metrics-listen=0.0.0.0:9090
+            # annotations above. On the pod's IP, deliberately: Prometheus
+            # scrapes it from another pod (the server's own default is no
+            # endpoint at all), and networkpolicy.yaml admits only the
+            # monitoring namespace to it. IPv4 pod IPs (an IPv6 one would
+            # need [$(POD_IP)]:9090).
+            - --metrics-listen=$(POD_IP):9090
           env:
+            - name: POD_IP
+              valueFrom:
+                fieldRef: {fieldPath: status.podIP}
             - name: BLENDSEG_WORKERS
               valueFrom:
                 configMapKeyRef: {name: blendseg-server, key: workers}

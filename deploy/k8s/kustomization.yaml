@@ -13,6 +13,7 @@ resources:
   - service-headless.yaml
   - hpa.yaml
   - pdb.yaml
+  - networkpolicy.yaml
 images:
   # Point newName at the registry the image was pushed to
   # (docker build -f deploy/Dockerfile -t REGISTRY/blendseg:0.1.0 .).

@@ -22,7 +22,12 @@ rendering. Everything else is checked here, with PyYAML only:
   - env: every ConfigMap key referenced exists, every key is used, every
     $(VAR) in args is defined;
   - security: runAsNonRoot, non-root uid, seccomp RuntimeDefault,
-    readOnlyRootFilesystem, no privilege escalation, capabilities drop ALL;
+    readOnlyRootFilesystem, no privilege escalation, capabilities drop ALL,
+    not privileged;
+  - network: a NetworkPolicy selects the pods and admits the grpc port only
+    from client pods and the metrics port only from the monitoring
+    namespace (k8s_network_checks.py); --metrics-listen binds the pod's IP
+    ($(VAR) from fieldRef status.podIP), not every interface;
   - resources: cpu and memory requests, a memory limit, request <= limit;
   - the server: the command line (the Dockerfile's ENTRYPOINT + args, with
     the ConfigMap values) uses only flags `blendseg-server --help` lists and
@@ -48,6 +53,9 @@ import tempfile
 
 import yaml
 
+from k8s_network_checks import API_VERSION as NETWORK_POLICY_API_VERSION
+from k8s_network_checks import check_network_policies
+
 # Per-job memory, measured (README.md, "Memory": peak RSS 122 MB for 253,144
 # faces, 500 MB for 995,328 faces, fresh server): ~40 MB for the process plus
 # ~500 B per face. Rounded up.
@@ -69,6 +77,7 @@ API_VERSIONS = {
     "Deployment": "apps/v1",
     "HorizontalPodAutoscaler": "autoscaling/v2",
     "PodDisruptionBudget": "policy/v1",
+    "NetworkPolicy": NETWORK_POLICY_API_VERSION,
 }
 CLUSTER_SCOPED = {"Namespace"}
 # Files in the kustomization folder that are deliberately not resources.
@@ -76,6 +85,9 @@ NOT_RESOURCES = {"kustomization.yaml", "secret-example.yaml"}
 DNS_LABEL = re.compile(r"^[a-z0-9]([-a-z0-9]*[a-z0-9])?$")
 ENV_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 PROBES = ("startupProbe", "readinessProbe", "livenessProbe")
+# What an env fieldRef expands to here: status.podIP as a documentation
+# address (RFC 5737), so that a --metrics-listen on it is told from a literal.
+FIELD_REF_VALUES = {"status.podIP": "192.0.2.1"}
 
 
 class Problems:
@@ -669,6 +681,13 @@ def check_pod(ctx, dep, objects, where, problems):
                 else:
                     env[name] = str(cm["data"][ref["key"]])
                     cm.setdefault("_used", set()).add(ref["key"])
+            fref = (e.get("valueFrom") or {}).get("fieldRef")
+            if fref:
+                path = fref.get("fieldPath")
+                if path not in FIELD_REF_VALUES:
+                    problems.add(cwhere, f"env {name}: fieldRef {path!r} is not known to this "
+                                         "check")
+                env[name] = FIELD_REF_VALUES.get(path, "FIELD")
             sref = (e.get("valueFrom") or {}).get("secretKeyRef")
             if sref:
                 keys = ctx.example_secrets.get(sref.get("name"))
@@ -726,6 +745,10 @@ def check_pod(ctx, dep, objects, where, problems):
             if mhost in ("127.0.0.1", "localhost", "[::1]"):
                 problems.add(cwhere, f"--metrics-listen {flags['metrics-listen']} cannot be "
                                      "scraped from outside the pod")
+            elif mhost != FIELD_REF_VALUES["status.podIP"]:
+                problems.add(cwhere, f"--metrics-listen {flags['metrics-listen']} is not the "
+                                     "pod's IP: bind $(POD_IP) (env fieldRef status.podIP), "
+                                     "which the NetworkPolicy guards, not every interface")
             if ports.get("metrics") != mport:
                 problems.add(cwhere, f"the container port named metrics ({ports.get('metrics')})"
                                      f" is not the --metrics-listen port ({mport})")
@@ -799,7 +822,7 @@ def check_objects(ctx, objects, namespace, variant, problems):
     for o in valid:
         kinds.setdefault(o["kind"], []).append(o)
     for kind in ("ConfigMap", "Deployment", "Service", "HorizontalPodAutoscaler",
-                 "PodDisruptionBudget"):
+                 "PodDisruptionBudget", "NetworkPolicy"):
         if kind not in kinds:
             problems.add(variant, f"no {kind}")
     deployments = kinds.get("Deployment", [])
@@ -874,6 +897,8 @@ def check_objects(ctx, objects, namespace, variant, problems):
             problems.add(where, "maxUnavailable 0 blocks every drain")
         if not selected(spec["selector"]["matchLabels"]):
             problems.add(where, "selector selects no pod template")
+
+    check_network_policies(kinds.get("NetworkPolicy", []), deployments, variant, problems)
 
     for cm in kinds.get("ConfigMap", []):
         for key in sorted(set(cm.get("data") or {}) - cm.get("_used", set())):
