@@ -51,8 +51,9 @@ struct ServerConfig {
 
   TlsConfig tls;
   // Accepted bearer tokens; empty = no authentication. When set, every
-  // blendseg.v1 call must send "authorization: Bearer <token>"
-  // (UNAUTHENTICATED otherwise); grpc.health.v1 and reflection stay open.
+  // call must send "authorization: Bearer <token>" (UNAUTHENTICATED
+  // otherwise, decided on its headers before its request is read: auth.h,
+  // TokenCheckingCredentials); grpc.health.v1 and reflection stay open.
   std::vector<std::string> auth_tokens;
 
   // Connections older than this get a GOAWAY, so that clients re-resolve

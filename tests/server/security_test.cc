@@ -10,10 +10,12 @@
 #include <fstream>
 #include <memory>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <vector>
 
 #include <gmock/gmock.h>
+#include <grpcpp/generic/generic_stub.h>
 #include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
@@ -420,6 +422,62 @@ TEST_F(SecureServerTest, UnauthenticatedCallIsRefusedBeforeItsRequestIsRead) {
   // The connection and the server are fine for a caller with the token.
   EXPECT_TRUE(SendSegment(proxy.port(), CubeRequest(), "Bearer token").ok());
   EXPECT_EQ(runner_calls_->load(), 1);
+}
+
+// ReflectionListServices asks server reflection (v1alpha) for its services
+// without a token; returns the call's status and the response's bytes.
+std::pair<grpc::Status, std::string> ReflectionListServices(int port, const std::string& method) {
+  grpc::GenericStub stub(grpc::CreateChannel(absl::StrCat("127.0.0.1:", port),
+                                             grpc::InsecureChannelCredentials()));
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + kWaitLimit);
+  grpc::CompletionQueue cq;
+  auto next = [&cq] {
+    void* tag = nullptr;
+    bool ok = false;
+    return cq.Next(&tag, &ok) && ok;
+  };
+  std::unique_ptr<grpc::GenericClientAsyncReaderWriter> call =
+      stub.PrepareCall(&context, method, &cq);
+  call->StartCall(nullptr);
+  next();
+  // ServerReflectionRequest{list_services: "*"}: field 7, length 1.
+  grpc::Slice slice(std::string("\x3a\x01*", 3));
+  call->Write(grpc::ByteBuffer(&slice, 1), nullptr);
+  next();
+  call->WritesDone(nullptr);
+  next();
+  grpc::ByteBuffer response;
+  call->Read(&response, nullptr);
+  std::string bytes;
+  if (next()) {
+    std::vector<grpc::Slice> slices;
+    if (response.Dump(&slices).ok()) {
+      for (const grpc::Slice& s : slices) bytes.append(s.begin(), s.end());
+    }
+  }
+  grpc::Status status;
+  call->Finish(&status, nullptr);
+  next();
+  cq.Shutdown();
+  while (next()) {
+  }
+  return {status, bytes};
+}
+
+TEST_F(SecureServerTest, ReflectionStaysOpenAndUnknownMethodsNeedAToken) {
+  ServerConfig config = LoopbackConfig();
+  config.auth_tokens = {"token"};
+  ASSERT_NO_FATAL_FAILURE(Start(config));
+  auto [status, bytes] = ReflectionListServices(
+      server_->port(), "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo");
+  EXPECT_TRUE(status.ok()) << status.error_message();
+  EXPECT_THAT(bytes, HasSubstr(v1::BlendSegService::service_full_name()));
+  // A method no one serves is refused for want of a token, not reported
+  // UNIMPLEMENTED: the open list is explicit.
+  std::tie(status, bytes) =
+      ReflectionListServices(server_->port(), "/grpc.reflection.v1alpha.Other/Info");
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAUTHENTICATED);
 }
 
 TEST(OpenMethodTest, HealthAndReflectionAreOpenEverythingElseNeedsAToken) {
