@@ -98,7 +98,7 @@ blendseg_add_test(deadline_test
 
 # Loopback: a client that stops reading keeps its memory reservation until
 # the server's max write stall cancels its call; concurrent streams per
-# connection are capped.
+# connection are capped; keepalive ends the calls of a peer that is gone.
 blendseg_add_test(stream_limits_test
   SOURCES stream_limits_test.cc
   LIBS blendseg_server_lib blendseg_client_core

@@ -1,7 +1,8 @@
 // counting_proxy.h: a TCP forwarder on 127.0.0.1 that counts the bytes a
 // client sends through it to a server, for tests that must tell how much of
-// a request the server took before it refused the call. (The kernel's
-// per-process counters do not count socket recvmsg, which gRPC uses.)
+// a request the server took before it refused the call (the kernel's
+// per-process counters do not count socket recvmsg, which gRPC uses), and
+// that can freeze, to play a peer that is gone without closing anything.
 #ifndef BLENDSEG_TESTS_SERVER_COUNTING_PROXY_H_
 #define BLENDSEG_TESTS_SERVER_COUNTING_PROXY_H_
 
@@ -11,6 +12,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <mutex>
 #include <thread>
@@ -50,6 +52,9 @@ class CountingProxy {
   }
 
   int port() const { return port_; }
+  // Freeze stops forwarding in both directions, for good; the connections
+  // stay open (what a host that lost power or network looks like).
+  void Freeze() { frozen_.store(true); }
   // Bytes forwarded from clients to the server so far.
   uint64_t upstream_bytes() const { return upstream_.load(); }
 
@@ -83,11 +88,15 @@ class CountingProxy {
 
   // Pump copies `from` to `to` until either side closes, then closes both
   // directions so that the other pump ends too.
-  static void Pump(int from, int to, std::atomic<uint64_t>* count) {
+  void Pump(int from, int to, std::atomic<uint64_t>* count) {
     char buffer[64 << 10];
     for (;;) {
       const ssize_t n = ::recv(from, buffer, sizeof(buffer), 0);
       if (n <= 0) break;
+      while (frozen_.load() && !Stopping()) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      }
+      if (Stopping()) break;
       ssize_t sent = 0;
       while (sent < n) {
         const ssize_t m = ::send(to, buffer + sent, static_cast<size_t>(n - sent), MSG_NOSIGNAL);
@@ -101,7 +110,13 @@ class CountingProxy {
     ::shutdown(to, SHUT_RDWR);
   }
 
+  bool Stopping() {
+    std::lock_guard<std::mutex> lock(mu_);
+    return stopping_;
+  }
+
   const int target_port_;
+  std::atomic<bool> frozen_{false};
   int listen_fd_ = -1;
   int port_ = 0;
   std::atomic<uint64_t> upstream_{0};

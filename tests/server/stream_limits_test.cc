@@ -1,7 +1,8 @@
 // Loopback tests of what one client can make the server hold: a call whose
 // client stops reading keeps its memory reservation while its result waits
-// and is cancelled after the server's max write stall, and a connection
-// gets no more concurrent streams than the server's cap.
+// and is cancelled after the server's max write stall, a connection gets
+// no more concurrent streams than the server's cap, and the call of a peer
+// that stops answering is cancelled by the server's keepalive.
 #include <atomic>
 #include <chrono>
 #include <future>
@@ -19,6 +20,7 @@
 #include "blendseg/v1/blendseg.grpc.pb.h"
 #include "client.h"
 #include "pipeline/segment.h"
+#include "server/counting_proxy.h"
 #include "server/memory_guard.h"
 #include "server/metrics_scrape.h"
 #include "server/server.h"
@@ -177,20 +179,22 @@ TEST(WriteStallTest, NegativeLimitIsInvalidArgument) {
 // ---------------------------------------------------------------------------
 // Concurrent streams per connection.
 
-// HoldingRunner counts the calls that started and holds each until
-// Release() (or its cancellation), then runs the real pipeline.
+// HoldingRunner counts the calls that started, holds each until Release()
+// (or its cancellation, which it counts), then runs the real pipeline.
 struct HoldingRunner {
   std::shared_ptr<std::atomic<int>> started = std::make_shared<std::atomic<int>>(0);
+  std::shared_ptr<std::atomic<int>> cancelled = std::make_shared<std::atomic<int>>(0);
   std::shared_ptr<std::atomic<bool>> released = std::make_shared<std::atomic<bool>>(false);
 
   SegmentRunner runner() const {
-    return [started = started, released = released](
+    return [started = started, cancelled = cancelled, released = released](
                const Mesh& mesh, const SegmentOptions& options, const SegmentOutputs& outputs,
                const MeshLimits& limits, const RunContext& context) {
       started->fetch_add(1);
       while (!released->load() && !context.cancel->IsCancelled()) {
         std::this_thread::sleep_for(std::chrono::milliseconds(5));
       }
+      if (context.cancel->IsCancelled()) cancelled->fetch_add(1);
       return RunSegmentation(mesh, options, outputs, limits, context);
     };
   }
@@ -227,6 +231,49 @@ TEST(ConcurrentStreamsTest, StreamsAboveTheCapWaitOnTheClientUntilOneEnds) {
     EXPECT_THAT(call.get(), IsOk());
   }
   EXPECT_EQ(holding.started->load(), 3);
+}
+
+// ---------------------------------------------------------------------------
+// A peer that is gone without closing its connection.
+
+TEST(KeepaliveTest, CallOfAPeerThatStopsAnsweringIsCancelledAfterTheKeepaliveTimeout) {
+  constexpr auto kKeepalive = std::chrono::milliseconds(400);
+  ServerConfig config = LoopbackConfig();
+  config.workers = 1;
+  config.keepalive_time = kKeepalive;
+  config.keepalive_timeout = kKeepalive;
+  HoldingRunner holding;
+  std::unique_ptr<BlendSegServer> server = StartServer(config, holding.runner());
+  ASSERT_NE(server, nullptr);
+  blendseg::testing::CountingProxy proxy(server->port());
+  ASSERT_GT(proxy.port(), 0);
+  // The client keeps quiet (no client keepalive): only the server can find
+  // out that it is gone.
+  std::unique_ptr<v1::BlendSegService::Stub> stub = v1::BlendSegService::NewStub(
+      grpc::CreateChannel(absl::StrCat("127.0.0.1:", proxy.port()),
+                          grpc::InsecureChannelCredentials()));
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + 3 * kWaitLimit);
+  v1::SegmentRequest request;
+  *request.mutable_mesh() = ToRawMesh(MakeSubdividedCube(3));
+  std::unique_ptr<grpc::ClientReader<v1::SegmentResponse>> reader =
+      stub->Segment(&context, request);
+  ASSERT_TRUE(PollUntil([&] { return holding.started->load() == 1; }));
+  // Several keepalive rounds are answered while the job is held...
+  std::this_thread::sleep_for(4 * kKeepalive);
+  EXPECT_EQ(holding.cancelled->load(), 0);
+  // ...then the peer is gone: the next ping goes unanswered and the server
+  // closes the connection, which cancels the call and frees the worker.
+  proxy.Freeze();
+  const Clock::time_point frozen = Clock::now();
+  ASSERT_TRUE(PollUntil([&] { return holding.cancelled->load() == 1; }));
+  const double ms = std::chrono::duration<double, std::milli>(Clock::now() - frozen).count();
+  EXPECT_LT(ms, 2 * (kKeepalive + kKeepalive).count() + 2000);
+  std::printf("call of the frozen peer cancelled %.0f ms after the freeze (keepalive %lld + "
+              "%lld ms)\n",
+              ms, static_cast<long long>(kKeepalive.count()),
+              static_cast<long long>(kKeepalive.count()));
+  context.TryCancel();
 }
 
 TEST(ConcurrentStreamsTest, CapBelowOneIsInvalidArgument) {
