@@ -86,7 +86,9 @@ struct ServerConfig {
   // A Segment or Edit call whose write has waited this long for the client
   // to take it (a full flow-control window: the client stopped reading) is
   // cancelled, so that it cannot hold its memory reservation and its
-  // stream forever; 0 = no limit.
+  // stream forever; 0 = no limit. gRPC reports a write done only once all
+  // of it is sent, so one result part (up to 4 MiB) must get through within
+  // it: 30 s needs a client that takes at least ~1.1 Mbit/s.
   std::chrono::milliseconds max_write_stall{30'000};
 
   // HOST:PORT of the Prometheus endpoint (http://HOST:PORT/metrics); empty
