@@ -3,6 +3,7 @@
 
 add_library(blendseg_common STATIC
   common/cancel.cc
+  common/memory_account.cc
   common/parallel.cc
   common/stage.cc)
 target_include_directories(blendseg_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

@@ -30,3 +30,11 @@ target_link_libraries(blendseg-server PRIVATE blendseg_server_lib)
 if(NOT TARGET blendseg_client_core)
   include(${PROJECT_SOURCE_DIR}/client/client_core.cmake)
 endif()
+
+# The replaced global operator new/delete that charge each job's memory
+# account (allocation_tracking.cc). An object library, linked into
+# blendseg-server and the server tests only: nothing refers to it by name,
+# so from an archive the linker would not be made to take it.
+add_library(blendseg_allocation_tracking OBJECT allocation_tracking.cc)
+target_link_libraries(blendseg_allocation_tracking PRIVATE blendseg_common)
+target_link_libraries(blendseg-server PRIVATE blendseg_allocation_tracking)

@@ -13,6 +13,10 @@ absl::Status CancelToken::Check(std::string_view where) const {
   if (Clock::now() >= deadline_) {
     return absl::DeadlineExceededError(absl::StrCat("deadline exceeded during ", std::string(where)));
   }
+  if (memory_ != nullptr && memory_->exceeded()) {
+    return absl::ResourceExhaustedError(absl::StrCat("memory limit of ", memory_->limit(),
+                                                     " bytes reached during ", std::string(where)));
+  }
   return absl::OkStatus();
 }
 

@@ -33,6 +33,7 @@
 #include "absl/container/flat_hash_set.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "common/memory_account.h"
 #include "editing/ball_sweep.h"
 #include "editing/edit_surface_mesh.h"
 #include "editing/edit_targets.h"
@@ -396,7 +397,8 @@ class Editor {
     for (size_t begin = 0; begin < n; begin += kParallelCheckBlock) {
       if (absl::Status s = context_.Check(Stage::kEdit); !s.ok()) return s;
       tbb::parallel_for(
-          tbb::blocked_range<size_t>(begin, std::min(n, begin + kParallelCheckBlock), 256), body);
+          tbb::blocked_range<size_t>(begin, std::min(n, begin + kParallelCheckBlock), 256),
+          WithCallersAccount(body));
     }
     return absl::OkStatus();
   }

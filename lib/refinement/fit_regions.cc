@@ -305,7 +305,7 @@ class Refiner {
                                                       absl::UnknownError("not fitted"));
     auto fit_one = [&](size_t i) { results[i] = FitPrimitive(sample, types[i], fit_options_); };
     if (types.size() > 1 && sample.points.size() >= kParallelFitPoints) {
-      tbb::parallel_for(size_t{0}, types.size(), fit_one);
+      tbb::parallel_for(size_t{0}, types.size(), WithCallersAccount(fit_one));
     } else {
       for (size_t i = 0; i < types.size(); ++i) fit_one(i);
     }

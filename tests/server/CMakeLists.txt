@@ -5,47 +5,54 @@
 # Unit tests: protobuf <-> lib conversion, result splitting, status mapping.
 blendseg_add_test(convert_test
   SOURCES convert_test.cc
-  LIBS blendseg_server_lib
+  LIBS blendseg_server_lib blendseg_allocation_tracking
   LABELS server)
 
 # Unit tests: job admission, FIFO order, dropping and shutdown.
 blendseg_add_test(job_pool_test
   SOURCES job_pool_test.cc
-  LIBS blendseg_server_lib
+  LIBS blendseg_server_lib blendseg_allocation_tracking
   LABELS server)
 
 # Integration: BlendSegServer on 127.0.0.1:0 against blendseg::client::Client.
 blendseg_add_test(service_test
   SOURCES service_test.cc
-  LIBS blendseg_server_lib blendseg_client_core
+  LIBS blendseg_server_lib blendseg_allocation_tracking blendseg_client_core
   LABELS server integration)
 
 # Unit + loopback: token files, TLS, mutual TLS and bearer tokens (a
 # throwaway PKI made with the openssl command line, test_certs.h).
 blendseg_add_test(security_test
   SOURCES security_test.cc
-  LIBS blendseg_server_lib blendseg_client_core
+  LIBS blendseg_server_lib blendseg_allocation_tracking blendseg_client_core
   LABELS server integration)
 
 # Loopback: connection age (GOAWAY, grace) and client-side round_robin over
 # two servers.
 blendseg_add_test(connection_test
   SOURCES connection_test.cc
-  LIBS blendseg_server_lib blendseg_client_core
+  LIBS blendseg_server_lib blendseg_allocation_tracking blendseg_client_core
   LABELS server integration)
 
 # Loopback HTTP: the Prometheus endpoint scraped after real calls.
 blendseg_add_test(metrics_test
   SOURCES metrics_test.cc
-  LIBS blendseg_server_lib blendseg_client_core
+  LIBS blendseg_server_lib blendseg_allocation_tracking blendseg_client_core
   LABELS server integration)
 
 # Unit + loopback: the memory estimate, --max-memory sizes, the cgroup
 # limit on a fake tree, reservations, and admission with a tiny budget.
 blendseg_add_test(memory_guard_test
   SOURCES memory_guard_test.cc
-  LIBS blendseg_server_lib blendseg_client_core
+  LIBS blendseg_server_lib blendseg_allocation_tracking blendseg_client_core
   LABELS server integration)
+
+# Unit: MemoryAccount charged by server/allocation_tracking.cc's operator
+# new/delete (limits, frees on other threads, ParallelFor's TBB threads).
+blendseg_add_test(memory_account_test
+  SOURCES memory_account_test.cc
+  LIBS blendseg_common blendseg_allocation_tracking
+  LABELS server)
 
 # Not a test: measure_memory.sh --raw sends meshes with it. Built on demand
 # (cmake --build DIR --target raw_segment_tool).
@@ -72,7 +79,7 @@ blendseg_add_test(option_validation_test
 # deadlines, the queue, and a whole edit of a rounded box).
 blendseg_add_test(edit_service_test
   SOURCES edit_service_test.cc
-  LIBS blendseg_server_lib blendseg_client_core blendseg_shapes
+  LIBS blendseg_server_lib blendseg_allocation_tracking blendseg_client_core blendseg_shapes
   LABELS server integration)
 
 # Loopback, the real pipeline: a client that cancels, or whose deadline
@@ -84,7 +91,8 @@ blendseg_add_test(edit_service_test
 add_executable(stage_cancel_test stage_cancel_test.cc)
 target_include_directories(stage_cancel_test PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_link_libraries(stage_cancel_test PRIVATE
-  blendseg_server_lib blendseg_client_core blendseg_shapes GTest::gmock_main)
+  blendseg_server_lib blendseg_allocation_tracking blendseg_client_core blendseg_shapes
+  GTest::gmock_main)
 add_test(NAME stage_cancel_test COMMAND stage_cancel_test)
 set_tests_properties(stage_cancel_test PROPERTIES LABELS "server;integration" TIMEOUT 300)
 
@@ -93,7 +101,7 @@ set_tests_properties(stage_cancel_test PROPERTIES LABELS "server;integration" TI
 # DEADLINE_EXCEEDED; a cancel shortly before the deadline stays CANCELLED.
 blendseg_add_test(deadline_test
   SOURCES deadline_test.cc
-  LIBS blendseg_server_lib blendseg_client_core
+  LIBS blendseg_server_lib blendseg_allocation_tracking blendseg_client_core
   LABELS server integration)
 
 # Loopback: a client that stops reading keeps its memory reservation until
