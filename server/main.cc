@@ -1,7 +1,8 @@
 // blendseg-server: the blendseg gRPC service.
 //
 // Usage: blendseg-server [--listen HOST:PORT] [--workers N] [--max-queue N]
-//          [--max-message-bytes N] [--max-faces N] [--max-memory BYTES]
+//          [--max-message-bytes N] [--max-faces N] [--max-vertices N]
+//          [--max-memory BYTES]
 //          [--shutdown-grace-ms N]
 //          [--max-connection-age-ms N [--max-connection-age-grace-ms N]]
 //          [--max-concurrent-streams N] [--keepalive-time-ms N]
@@ -18,7 +19,8 @@
 // Credential files are read here, once; the server opens no file after
 // that, and no request field names one. Without --max-memory the memory
 // budget is 80% of the cgroup memory limit (v2 memory.max or v1
-// memory.limit_in_bytes), or off when there is none.
+// memory.limit_in_bytes), or half of the physical memory (MemTotal) when
+// there is none.
 #include <pthread.h>
 #include <signal.h>
 
@@ -60,12 +62,17 @@ constexpr char kUsage[] =
     "  --max-queue N              jobs that may wait for a worker (default 16)\n"
     "  --max-message-bytes N      largest request/response message (default 268435456)\n"
     "  --max-faces N              largest mesh accepted, in faces (default 5000000)\n"
+    "  --max-vertices N           most vertices accepted (a Draco stream's declared\n"
+    "                             count is checked before decoding; default 3 x\n"
+    "                             --max-faces)\n"
     "  --max-memory BYTES         memory budget of the jobs: a request whose estimated\n"
-    "                             peak memory (~480 bytes/face + 4 MiB) does not fit\n"
-    "                             beside the queued and running jobs gets\n"
-    "                             RESOURCE_EXHAUSTED. Suffixes K, M, G, T (powers of\n"
-    "                             1024), e.g. 6G; 0 = no limit. Default: 80% of the\n"
-    "                             cgroup memory limit if there is one, else 0\n"
+    "                             peak memory (~480 bytes/face + 4 MiB, an edit ~3x)\n"
+    "                             does not fit beside the queued and running jobs\n"
+    "                             gets RESOURCE_EXHAUSTED, and so does a job whose\n"
+    "                             allocations pass its estimate while it runs.\n"
+    "                             Suffixes K, M, G, T (powers of 1024), e.g. 6G;\n"
+    "                             0 = no limit. Default: 80% of the cgroup memory\n"
+    "                             limit if there is one, else half of MemTotal\n"
     "  --shutdown-grace-ms N      on SIGTERM/SIGINT, how long running jobs may finish\n"
     "                             before they are cancelled (default 10000)\n"
     "  --max-connection-age-ms N  send clients a GOAWAY once a connection is N ms old\n"
@@ -202,6 +209,11 @@ bool ParseFlags(int argc, char** argv, Flags* flags, std::string* error) {
       const auto v = ParseInt<uint64_t>(value, 1, 2147483647);
       if (!v) return bad_value("an integer in 1..2147483647");
       config.max_faces = *v;
+    } else if (name == "max-vertices") {
+      if (!take_value()) return false;
+      const auto v = ParseInt<uint64_t>(value, 1, 2147483647);
+      if (!v) return bad_value("an integer in 1..2147483647");
+      config.max_vertices = *v;
     } else if (name == "max-memory") {
       if (!take_value()) return false;
       const auto v = blendseg::server::ParseByteSize(value);
@@ -340,12 +352,18 @@ int main(int argc, char** argv) {
     return 1;
   }
   if (!flags.max_memory_set) {
+    using blendseg::server::FormatBytes;
     const std::optional<uint64_t> limit = blendseg::server::CgroupMemoryLimit();
-    flags.config.max_memory_bytes = blendseg::server::DefaultMemoryBudget(limit);
+    const std::optional<uint64_t> physical = blendseg::server::PhysicalMemory();
+    flags.config.max_memory_bytes = blendseg::server::DefaultMemoryBudget(limit, physical);
     if (limit.has_value()) {
       spdlog::info("memory budget {} = 80% of the cgroup memory limit {}",
-                   blendseg::server::FormatBytes(flags.config.max_memory_bytes),
-                   blendseg::server::FormatBytes(*limit));
+                   FormatBytes(flags.config.max_memory_bytes), FormatBytes(*limit));
+    } else if (physical.has_value()) {
+      spdlog::info("memory budget {} = half of the physical memory {} (no cgroup limit)",
+                   FormatBytes(flags.config.max_memory_bytes), FormatBytes(*physical));
+    } else {
+      spdlog::warn("no memory budget: neither a cgroup limit nor MemTotal could be read");
     }
   }
 

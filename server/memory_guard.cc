@@ -1,5 +1,6 @@
 #include "server/memory_guard.h"
 
+#include <algorithm>
 #include <cctype>
 #include <charconv>
 #include <cmath>
@@ -14,6 +15,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/strip.h"
 
 namespace blendseg::server {
 namespace {
@@ -52,9 +54,16 @@ std::optional<std::string> UnifiedCgroupPath(const std::string& proc_self_cgroup
 
 }  // namespace
 
-uint64_t EstimateJobBytes(uint64_t faces) {
-  if (faces > (kMaxBytes - kJobBaseBytes) / kJobBytesPerFace) return kMaxBytes;
-  return kJobBaseBytes + kJobBytesPerFace * faces;
+uint64_t EstimateJobBytes(uint64_t faces) { return EstimateJobBytes(JobSize{faces}); }
+
+uint64_t EstimateJobBytes(const JobSize& size) {
+  // Every product below stays far from overflow up to this many elements.
+  constexpr uint64_t kMaxCount = uint64_t{1} << 40;
+  if (size.faces > kMaxCount || size.vertices > kMaxCount) return kMaxBytes;
+  const uint64_t extra_vertices = size.vertices > size.faces / 2 ? size.vertices - size.faces / 2 : 0;
+  const uint64_t segment =
+      kJobBaseBytes + kJobBytesPerFace * size.faces + kJobBytesPerVertex * extra_vertices;
+  return size.kind == JobKind::kEdit ? kEditBaseBytes + kEditFactor * segment : segment;
 }
 
 std::string FormatBytes(uint64_t bytes) {
@@ -122,9 +131,32 @@ std::optional<uint64_t> CgroupMemoryLimit(const std::string& root,
   return ParseLimit(ReadFirstLine(absl::StrCat(root, "/memory/memory.limit_in_bytes")));
 }
 
-uint64_t DefaultMemoryBudget(std::optional<uint64_t> cgroup_limit) {
-  if (!cgroup_limit.has_value()) return 0;
-  return *cgroup_limit / 5 * 4;
+std::optional<uint64_t> PhysicalMemory(const std::string& meminfo) {
+  std::ifstream in(meminfo);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (!absl::StartsWith(line, "MemTotal:")) continue;
+    absl::string_view rest = absl::StripAsciiWhitespace(absl::string_view(line).substr(9));
+    if (!absl::ConsumeSuffix(&rest, "kB")) return std::nullopt;
+    uint64_t kib = 0;
+    if (!absl::SimpleAtoi(absl::StripAsciiWhitespace(rest), &kib) || kib == 0 ||
+        kib > (kMaxBytes >> 10)) {
+      return std::nullopt;
+    }
+    return kib << 10;
+  }
+  return std::nullopt;
+}
+
+uint64_t DefaultMemoryBudget(std::optional<uint64_t> cgroup_limit,
+                             std::optional<uint64_t> physical_memory) {
+  if (cgroup_limit.has_value()) {
+    const uint64_t limit =
+        physical_memory.has_value() ? std::min(*cgroup_limit, *physical_memory) : *cgroup_limit;
+    return limit / 5 * 4;
+  }
+  if (physical_memory.has_value()) return *physical_memory / 2;
+  return 0;
 }
 
 MemoryGuard::Reservation::Reservation(Reservation&& other) noexcept
@@ -146,9 +178,10 @@ void MemoryGuard::Reservation::Release() {
   bytes_ = 0;
 }
 
-absl::Status MemoryGuard::Reservation::Resize(uint64_t faces) {
+absl::Status MemoryGuard::Reservation::Resize(const JobSize& size) {
   if (guard_ == nullptr) return absl::FailedPreconditionError("the reservation is not held");
-  const uint64_t wanted = EstimateJobBytes(faces);
+  const uint64_t faces = size.faces;
+  const uint64_t wanted = EstimateJobBytes(size);
   if (wanted <= bytes_) {
     // Shrinking always fits; hand the difference back.
     std::lock_guard<std::mutex> lock(guard_->mu_);
@@ -164,9 +197,9 @@ absl::Status MemoryGuard::Reservation::Resize(uint64_t faces) {
   return absl::OkStatus();
 }
 
-absl::StatusOr<MemoryGuard::Reservation> MemoryGuard::Reserve(uint64_t faces) {
-  const uint64_t bytes = EstimateJobBytes(faces);
-  if (absl::Status s = Grow(0, bytes, faces, /*new_reservation=*/true); !s.ok()) return s;
+absl::StatusOr<MemoryGuard::Reservation> MemoryGuard::Reserve(const JobSize& size) {
+  const uint64_t bytes = EstimateJobBytes(size);
+  if (absl::Status s = Grow(0, bytes, size.faces, /*new_reservation=*/true); !s.ok()) return s;
   return Reservation(this, bytes);
 }
 

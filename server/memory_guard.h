@@ -6,10 +6,16 @@
 // Every Segment job reserves its estimated peak memory before it is queued
 // and keeps it until it ends in any way; a job whose estimate, added to the
 // reservations of the queued and running jobs, exceeds the budget is
-// refused. A Draco mesh's face count is only known once it is decoded on
-// the worker: it is queued with the base estimate and grows its reservation
-// to the full estimate after decoding, before the pipeline runs (and fails
-// there with the same RESOURCE_EXHAUSTED if that does not fit).
+// refused. A Draco mesh's counts are only read on the worker: it is queued
+// with the base estimate and grows its reservation to the estimate for the
+// counts its header declares before decoding (and fails there with the same
+// RESOURCE_EXHAUSTED if that does not fit).
+//
+// The reservation is also the job's limit: the job runs under a
+// MemoryAccount of that size (lib/common/memory_account.h, counted by
+// server/allocation_tracking.cc), so a job whose real allocations pass its
+// estimate fails alone, with RESOURCE_EXHAUSTED naming the stage, and the
+// sum of the jobs' memory stays within the budget.
 #ifndef BLENDSEG_SERVER_MEMORY_GUARD_H_
 #define BLENDSEG_SERVER_MEMORY_GUARD_H_
 
@@ -50,9 +56,51 @@ namespace blendseg::server {
 inline constexpr uint64_t kJobBaseBytes = uint64_t{4} << 20;
 inline constexpr uint64_t kJobBytesPerFace = 480;
 
+// Since the estimate is also the job's enforced limit (a job whose C++
+// allocations would pass it is stopped with RESOURCE_EXHAUSTED), it counts
+// vertices too: the per-face figure above is for V ~ F/2, so a mesh is
+// charged kJobBytesPerFace per face plus kJobBytesPerVertex per vertex
+// beyond F/2 (a mesh of many loose vertices costs more than its faces say).
+inline constexpr uint64_t kJobBytesPerVertex = 160;
+
+// The job's limit is its C++ allocations (the account), ~85% of the VmHWM
+// figures above. Accounted peaks in KiB, `measure_memory.sh [--edit OP]`:
+//
+//   mesh                  faces  segment  edit: up to the edit stage / job
+//   bracket_cad             460      205  (sharpen: runs away; stopped)
+//   rounded_block_cad     1,052      497  sharpen (35,870 faces out) 20,273 / 20,273
+//   dome_block_cad        1,946      877  sharpen 2,095 / 2,095
+//   bracket              40,262   16,510  sharpen 16,510 / 18,878
+//   boss_plate           40,802   16,684  scale=2 16,684 / 18,633
+//   boss_plate_sharp     41,116   16,894  add-blends=2 20,276 / 20,276
+//   boss_plate_250k     253,144   83,127  scale=2 87,180 / 94,665
+//
+// An Edit job segments the mesh, builds a CGAL surface mesh of the whole
+// part beside that segmentation, re-triangulates the edit zone and segments
+// the edited mesh while the first result is still held: ~1.1x a Segment
+// job of the same mesh, but the edit stage of a coarse CAD mesh can make
+// 35x its faces (rounded_block_cad: 20 MB for 1,052 faces). So an edit is
+// estimated at kEditFactor times the Segment estimate (of the larger of
+// the input and, once known, the edited mesh) plus kEditBaseBytes, which
+// is there for such zones (a 17 MiB reservation stopped rounded_block_cad).
+inline constexpr uint64_t kEditFactor = 2;
+inline constexpr uint64_t kEditBaseBytes = uint64_t{32} << 20;
+
+enum class JobKind { kSegment, kEdit };
+
+// JobSize is what the estimate depends on; vertices 0 = unknown (F/2
+// assumed).
+struct JobSize {
+  uint64_t faces = 0;
+  uint64_t vertices = 0;
+  JobKind kind = JobKind::kSegment;
+};
+
 // EstimateJobBytes is the estimated peak memory of a Segment job on a mesh
 // of `faces` faces (saturating).
 uint64_t EstimateJobBytes(uint64_t faces);
+// The same for any job (saturating).
+uint64_t EstimateJobBytes(const JobSize& size);
 
 // FormatBytes writes a byte count for messages: "484.0 MiB (507510784 bytes)".
 std::string FormatBytes(uint64_t bytes);
@@ -71,11 +119,20 @@ std::optional<uint64_t> CgroupMemoryLimit(
     const std::string& root = "/sys/fs/cgroup",
     const std::string& proc_self_cgroup = "/proc/self/cgroup");
 
+// PhysicalMemory reads MemTotal from `meminfo` (/proc/meminfo's format,
+// "MemTotal:  16314676 kB"); nullopt when it cannot be read. Tests pass a
+// fake file.
+std::optional<uint64_t> PhysicalMemory(const std::string& meminfo = "/proc/meminfo");
+
 // DefaultMemoryBudget is what blendseg-server uses without --max-memory:
 // 80% of the cgroup limit (the rest is for the idle process, ~19 MB, the
-// request messages gRPC holds, and allocator slack), or 0 (no guard)
-// without a limit.
-uint64_t DefaultMemoryBudget(std::optional<uint64_t> cgroup_limit);
+// request messages gRPC holds, and allocator slack), or, without a limit
+// (a bare machine, a container without one), half of the physical memory:
+// the server shares the machine with others, and one runaway job must not
+// take it all. The cgroup limit counts only up to the physical memory.
+// 0 (no guard) when neither is known.
+uint64_t DefaultMemoryBudget(std::optional<uint64_t> cgroup_limit,
+                             std::optional<uint64_t> physical_memory = std::nullopt);
 
 class MemoryGuard {
  public:
@@ -90,10 +147,12 @@ class MemoryGuard {
     Reservation& operator=(const Reservation&) = delete;
     ~Reservation() { Release(); }
 
-    // Resize changes the reservation to the estimate for `faces`;
-    // RESOURCE_EXHAUSTED (and the reservation unchanged) when the growth
-    // does not fit. FAILED_PRECONDITION on an empty reservation.
-    absl::Status Resize(uint64_t faces);
+    // Resize changes the reservation to the estimate for `size` (or a
+    // Segment job of `faces` faces); RESOURCE_EXHAUSTED (and the
+    // reservation unchanged) when the growth does not fit.
+    // FAILED_PRECONDITION on an empty reservation.
+    absl::Status Resize(uint64_t faces) { return Resize(JobSize{faces}); }
+    absl::Status Resize(const JobSize& size);
     // Release returns the bytes to the guard (idempotent).
     void Release();
 
@@ -117,7 +176,8 @@ class MemoryGuard {
   // known: the base estimate). RESOURCE_EXHAUSTED naming the estimate and
   // the budget when the estimate alone exceeds the budget, or does not fit
   // beside the jobs that hold reservations now.
-  absl::StatusOr<Reservation> Reserve(uint64_t faces);
+  absl::StatusOr<Reservation> Reserve(uint64_t faces) { return Reserve(JobSize{faces}); }
+  absl::StatusOr<Reservation> Reserve(const JobSize& size);
 
   uint64_t budget() const { return budget_; }
   uint64_t reserved() const;

@@ -46,6 +46,9 @@ struct ServerConfig {
   int64_t max_message_bytes = 256LL << 20;
   // Largest mesh accepted.
   uint64_t max_faces = 5'000'000;
+  // Most vertices accepted (a Draco stream's declared point count is
+  // checked before it is decoded); 0 = 3 x max_faces.
+  uint64_t max_vertices = 0;
   // On Shutdown, how long in-flight jobs may run before they are cancelled.
   std::chrono::milliseconds shutdown_grace{10'000};
 
@@ -64,10 +67,13 @@ struct ServerConfig {
   // connection is closed under them; nullopt = as long as they need.
   std::optional<std::chrono::milliseconds> max_connection_age_grace;
 
-  // Memory budget of the Segment jobs, in bytes: a job whose estimated peak
-  // memory (server/memory_guard.h) does not fit beside the queued and
-  // running jobs is refused with RESOURCE_EXHAUSTED. 0 = no limit.
-  // (blendseg-server defaults it from the cgroup memory limit.)
+  // Memory budget of the Segment and Edit jobs, in bytes: a job whose
+  // estimated peak memory (server/memory_guard.h) does not fit beside the
+  // queued and running jobs is refused with RESOURCE_EXHAUSTED, and a job
+  // whose allocations pass that estimate while it runs is stopped with
+  // RESOURCE_EXHAUSTED (when blendseg-server's allocation tracking is
+  // linked in). 0 = no limit. (blendseg-server defaults it from the cgroup
+  // memory limit, else from the physical memory.)
   uint64_t max_memory_bytes = 0;
 
   // Streams one client connection may have open at once (HTTP/2

@@ -11,6 +11,8 @@
 #include <mutex>
 #include <new>
 #include <optional>
+#include <string_view>
+#include <type_traits>
 #include <string>
 #include <thread>
 #include <utility>
@@ -22,6 +24,7 @@
 #include "absl/status/statusor.h"
 #include "absl/strings/str_cat.h"
 #include "common/cancel.h"
+#include "common/memory_account.h"
 #include "common/stage.h"
 #include "common/status_macros.h"
 #include "editing/edit_blends.h"
@@ -160,6 +163,11 @@ struct StreamCall {
   // `pending` until the client took them or the call broke. Touched by the
   // thread that owns the job, then, once job_done is set, under `mu`.
   MemoryGuard::Reservation memory;
+  // While the job runs: the account its allocations are charged to (limit:
+  // the reservation; only the job's thread touches the pointer), and the
+  // stage it last reported, for the message of a job that passes it.
+  MemoryAccount* account = nullptr;
+  std::atomic<Stage> stage{Stage::kDecode};
 
   // For the request log line.
   uint64_t id = 0;
@@ -245,6 +253,7 @@ StreamReactor<Response>::StreamReactor(BlendSegServiceImpl* service,
 
   MeshLimits limits;
   limits.max_faces = service->config_.max_faces;
+  limits.max_vertices = service->max_vertices_;
   absl::StatusOr<JobBody> body = absl::UnknownError("unset");
   // The token first: an unauthenticated caller learns nothing else.
   absl::Status status = service->Authorize(*context);
@@ -263,16 +272,27 @@ StreamReactor<Response>::StreamReactor(BlendSegServiceImpl* service,
       service->metrics_->RecordRejection(Rejection::kTooLarge);
     }
   }
+  if (status.ok() && mesh->has_raw() &&
+      static_cast<uint64_t>(mesh->raw().positions_size()) / 3 > limits.max_vertices) {
+    status = absl::InvalidArgumentError(absl::StrCat("mesh has ", mesh->raw().positions_size() / 3,
+                                                     " vertices, more than the limit of ",
+                                                     limits.max_vertices));
+    service->metrics_->RecordRejection(Rejection::kTooLarge);
+  }
   if (status.ok()) {
     body = prepare();
     status = body.status();
   }
   if (status.ok()) {
-    // A Draco mesh reserves the base estimate now and the rest once it is
-    // decoded (on the worker).
-    const uint64_t faces =
-        mesh->has_raw() ? static_cast<uint64_t>(mesh->raw().indices_size()) / 3 : 0;
-    absl::StatusOr<MemoryGuard::Reservation> memory = service->memory_->Reserve(faces);
+    // A Draco mesh reserves the base estimate now and the rest once its
+    // header is read (on the worker).
+    JobSize size;
+    if (mesh->has_raw()) {
+      size.faces = static_cast<uint64_t>(mesh->raw().indices_size()) / 3;
+      size.vertices = static_cast<uint64_t>(mesh->raw().positions_size()) / 3;
+    }
+    size.kind = std::is_same_v<Response, v1::EditResponse> ? JobKind::kEdit : JobKind::kSegment;
+    absl::StatusOr<MemoryGuard::Reservation> memory = service->memory_->Reserve(size);
     if (memory.ok()) {
       call_->memory = *std::move(memory);
     } else {
@@ -285,14 +305,33 @@ StreamReactor<Response>::StreamReactor(BlendSegServiceImpl* service,
     std::shared_ptr<Call> call = call_;
     JobPool::Job job;
     job.run = [job_body = *std::move(body), call] {
+      // The job's allocations, here and on the TBB threads that work for
+      // it, are charged to an account limited to its reservation (none
+      // without a budget): a job that passes it fails alone.
+      MemoryAccount account(call->service->memory_->budget() > 0 ? call->memory.bytes() : 0);
+      call->account = &account;
+      call->cancel.SetMemoryAccount(&account);
       absl::Status result;
       try {
+        // The handlers below run outside the account, which may be full.
+        ScopedMemoryAccount scope(&account);
         result = job_body(call);
       } catch (const std::bad_alloc&) {
         result = absl::ResourceExhaustedError("out of memory while running the job");
       } catch (const std::exception& e) {
         result = absl::InternalError(absl::StrCat("job failed: ", e.what()));
       }
+      // Whatever the stage made of the refused allocation (a bad_alloc, a
+      // stage's own error, a check), the job failed for its memory.
+      if (!result.ok() && account.exceeded()) {
+        result = absl::ResourceExhaustedError(
+            absl::StrCat("job passed its memory reservation of ", FormatBytes(account.limit()),
+                         " in stage ", std::string(StageName(call->stage.load()))));
+      }
+      spdlog::debug("req={} memory peak {} of the reservation {}", call->id,
+                    FormatBytes(account.peak()), FormatBytes(call->memory.bytes()));
+      call->cancel.SetMemoryAccount(nullptr);
+      call->account = nullptr;
       if (absl::IsCancelled(result) && call->cancelled_by_server.load()) {
         result = absl::UnavailableError(absl::StrCat(
             "server shut down while the job ran (", result.message(), "); retry"));
@@ -345,7 +384,11 @@ void StreamReactor<Response>::Post(const std::shared_ptr<Call>& call, Response r
   }
   // The reactor cannot reach OnDone before Finish, and Finish waits for the
   // job (which is the caller here) to complete.
-  if (reactor != nullptr) reactor->StartWrite(&call->in_flight);
+  if (reactor != nullptr) {
+    // gRPC's write path must not see a refused allocation.
+    ScopedMemoryAccount untracked(nullptr);
+    reactor->StartWrite(&call->in_flight);
+  }
 }
 
 template <typename Response>
@@ -505,6 +548,7 @@ class StreamJobs {
     RunContext context;
     context.cancel = &call->cancel;
     context.progress = [call, start](Stage stage, double fraction, std::string_view message) {
+      call->stage.store(stage, std::memory_order_relaxed);
       Response response;
       v1::Progress* progress = response.mutable_progress();
       progress->set_stage(StageToProto(stage));
@@ -525,15 +569,51 @@ class StreamJobs {
     call->timings = timings;
   }
 
+  // GrowReservation grows the call's reservation, and with it the limit of
+  // its memory account, to the estimate for `size` if that is larger
+  // (RESOURCE_EXHAUSTED when it does not fit).
+  template <typename Response>
+  static absl::Status GrowReservation(BlendSegServiceImpl* service,
+                                      const std::shared_ptr<StreamCall<Response>>& call,
+                                      const JobSize& size) {
+    if (EstimateJobBytes(size) <= call->memory.bytes()) return absl::OkStatus();
+    if (absl::Status s = call->memory.Resize(size); !s.ok()) {
+      service->metrics_->RecordRejection(Rejection::kMemory);
+      return s;
+    }
+    if (call->account != nullptr && call->account->limit() > 0) {
+      call->account->set_limit(call->memory.bytes());
+    }
+    return absl::OkStatus();
+  }
+
+  template <typename Response>
+  static constexpr JobKind KindOf() {
+    return std::is_same_v<Response, v1::EditResponse> ? JobKind::kEdit : JobKind::kSegment;
+  }
+
   // DecodeMesh decodes the request's mesh (STAGE_DECODE, appended to
-  // `timings`), records its face count in the call, and for Draco grows the
-  // memory reservation to the decoded size.
+  // `timings`) and records its face count in the call. A Draco stream's
+  // declared counts are checked against `limits` (INVALID_ARGUMENT) and
+  // reserved (RESOURCE_EXHAUSTED) before Draco allocates for them.
   template <typename Response>
   static absl::StatusOr<Mesh> DecodeMesh(BlendSegServiceImpl* service, const v1::Mesh& request_mesh,
                                          const MeshLimits& limits, const RunContext& context,
                                          const std::shared_ptr<StreamCall<Response>>& call,
                                          std::vector<StageTiming>* timings) {
     StageTimer decode_timer(context, Stage::kDecode, timings);
+    if (request_mesh.has_draco()) {
+      const std::string& bytes = request_mesh.draco();
+      absl::StatusOr<DracoCounts> declared =
+          ReadDracoCounts(std::string_view(bytes.data(), bytes.size()));
+      if (!declared.ok()) return declared.status();
+      if (absl::Status s = CheckDracoCounts(*declared, limits); !s.ok()) {
+        service->metrics_->RecordRejection(Rejection::kTooLarge);
+        return s;
+      }
+      BLENDSEG_RETURN_IF_ERROR(GrowReservation(
+          service, call, JobSize{declared->faces, declared->points, KindOf<Response>()}));
+    }
     absl::StatusOr<Mesh> mesh = MeshFromProto(request_mesh, limits);
     if (!mesh.ok()) return mesh.status();
     {
@@ -544,13 +624,10 @@ class StreamJobs {
                                      " vertices"));
     RecordTimings(call, *timings);
     BLENDSEG_RETURN_IF_ERROR(context.Check(Stage::kDecode));
-    if (request_mesh.has_draco()) {
-      // Now that the face count is known, before the pipeline allocates.
-      if (absl::Status s = call->memory.Resize(mesh->num_faces()); !s.ok()) {
-        service->metrics_->RecordRejection(Rejection::kMemory);
-        return s;
-      }
-    }
+    // Draco may decode more points than its header declares (attribute
+    // seams).
+    BLENDSEG_RETURN_IF_ERROR(GrowReservation(
+        service, call, JobSize{mesh->num_faces(), mesh->num_vertices(), KindOf<Response>()}));
     return mesh;
   }
 
@@ -580,6 +657,7 @@ absl::Status StreamJobs::Segment(BlendSegServiceImpl* service, const v1::Segment
   std::vector<StageTiming> timings;
   MeshLimits limits;
   limits.max_faces = service->config_.max_faces;
+  limits.max_vertices = service->max_vertices_;
   BLENDSEG_ASSIGN_OR_RETURN(Mesh mesh,
                             DecodeMesh(service, request.mesh(), limits, context, call, &timings));
 
@@ -607,6 +685,7 @@ absl::Status StreamJobs::Edit(BlendSegServiceImpl* service, const v1::EditReques
   std::vector<StageTiming> timings;
   MeshLimits limits;
   limits.max_faces = service->config_.max_faces;
+  limits.max_vertices = service->max_vertices_;
   BLENDSEG_ASSIGN_OR_RETURN(Mesh mesh,
                             DecodeMesh(service, request.mesh(), limits, context, call, &timings));
 
@@ -634,13 +713,16 @@ absl::Status StreamJobs::Edit(BlendSegServiceImpl* service, const v1::EditReques
   timings.insert(timings.end(), edit->timings.begin(), edit->timings.end());
   RecordTimings(call, timings);
   BLENDSEG_RETURN_IF_ERROR(context.Check(Stage::kEdit));
-  if (edit->mesh.num_faces() > mesh.num_faces()) {
-    // The edited mesh's segmentation is the larger job now.
-    if (absl::Status s = call->memory.Resize(edit->mesh.num_faces()); !s.ok()) {
-      service->metrics_->RecordRejection(Rejection::kMemory);
-      return s;
-    }
+  if (call->account != nullptr) {
+    spdlog::debug("req={} memory peak {} up to the end of the edit stage ({} faces in, {} out)",
+                  call->id, FormatBytes(call->account->peak()), mesh.num_faces(),
+                  edit->mesh.num_faces());
   }
+  // The edited mesh's segmentation may be the larger job now.
+  BLENDSEG_RETURN_IF_ERROR(GrowReservation(
+      service, call,
+      JobSize{std::max(mesh.num_faces(), edit->mesh.num_faces()),
+              std::max(mesh.num_vertices(), edit->mesh.num_vertices()), JobKind::kEdit}));
 
   // The same stages run again: their messages say which mesh they are on.
   RunContext edited_context = context;
@@ -691,6 +773,7 @@ BlendSegServiceImpl::BlendSegServiceImpl(const ServerConfig& config, JobPool* po
       metrics_(metrics),
       memory_(memory),
       write_watchdog_(config.max_write_stall),
+      max_vertices_(config.max_vertices > 0 ? config.max_vertices : 3 * config.max_faces),
       max_part_bytes_(static_cast<size_t>(
           std::min<int64_t>(static_cast<int64_t>(kDefaultMaxPartBytes),
                             config.max_message_bytes - kResponseEnvelopeBytes))) {}

@@ -122,7 +122,8 @@ absl::StatusOr<std::string> Encode(const Mesh& mesh, const DracoEncodeOptions& o
 // makes it allocate and fill about 10 GB (found by tests/fuzz). So the counts
 // are read here first, by the bitstream specification (version 2.2, what
 // every Draco encoder since 1.4 writes; older versions, whose layouts differ,
-// are refused), and a mesh beyond kMaxDracoFaces is refused before decoding.
+// are refused), and a mesh beyond the caller's limits (kMaxDracoFaces by
+// default) is refused before decoding.
 constexpr uint64_t kMaxDracoFaces = 50'000'000;
 constexpr int kMaxMetadataDepth = 32;
 
@@ -176,7 +177,7 @@ bool SkipMetadata(HeaderReader* r, int depth) {
   return true;
 }
 
-absl::Status CheckDeclaredCounts(std::string_view bytes) {
+absl::StatusOr<DracoCounts> ReadDeclaredCounts(std::string_view bytes) {
   HeaderReader r(bytes);
   if (!r.Skip(5)) return absl::InvalidArgumentError("not a Draco file (too short)");
   uint8_t major = 0, minor = 0, encoder_type = 0, method = 0, flags_lo = 0, flags_hi = 0;
@@ -205,7 +206,9 @@ absl::Status CheckDeclaredCounts(std::string_view bytes) {
       return absl::InvalidArgumentError("Draco: truncated or too deeply nested metadata");
     }
   }
-  if (encoder_type != draco::TRIANGULAR_MESH) return absl::OkStatus();  // refused by the caller
+  if (encoder_type != draco::TRIANGULAR_MESH) {  // checked by the caller
+    return absl::InvalidArgumentError("Draco input is not a triangular mesh");
+  }
   uint64_t faces = 0, vertices = 0;
   if (method == draco::MESH_SEQUENTIAL_ENCODING) {
     if (!r.Varint(&faces) || !r.Varint(&vertices)) {
@@ -220,15 +223,11 @@ absl::Status CheckDeclaredCounts(std::string_view bytes) {
     return absl::InvalidArgumentError(
         absl::StrCat("Draco: unknown mesh encoding method ", int{method}));
   }
-  if (faces > kMaxDracoFaces || vertices > 3 * kMaxDracoFaces) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "Draco stream declares ", faces, " faces and ", vertices, " vertices; at most ",
-        kMaxDracoFaces, " faces are decoded"));
-  }
-  return absl::OkStatus();
+  return DracoCounts{faces, vertices};
 }
 
-absl::StatusOr<Mesh> Decode(std::string_view bytes) {
+// The geometry type, by Draco's own header parser, then the counts.
+absl::StatusOr<DracoCounts> ReadCounts(std::string_view bytes) {
   if (bytes.empty()) return absl::InvalidArgumentError("Draco: the input is empty");
   draco::DecoderBuffer header_buffer;
   header_buffer.Init(bytes.data(), bytes.size());
@@ -245,8 +244,13 @@ absl::StatusOr<Mesh> Decode(std::string_view bytes) {
     return absl::InvalidArgumentError(
         absl::StrCat("Draco: unknown encoded geometry type ", static_cast<int>(type.value())));
   }
+  return ReadDeclaredCounts(bytes);
+}
 
-  if (absl::Status s = CheckDeclaredCounts(bytes); !s.ok()) return s;
+absl::StatusOr<Mesh> Decode(std::string_view bytes, const MeshLimits& limits) {
+  absl::StatusOr<DracoCounts> counts = ReadCounts(bytes);
+  if (!counts.ok()) return counts.status();
+  if (absl::Status s = CheckDracoCounts(*counts, limits); !s.ok()) return s;
 
   draco::DecoderBuffer buffer;
   buffer.Init(bytes.data(), bytes.size());
@@ -340,13 +344,40 @@ absl::StatusOr<std::string> EncodeDraco(const Mesh& mesh, const DracoEncodeOptio
   }
 }
 
-absl::StatusOr<Mesh> DecodeDraco(std::string_view bytes) {
+absl::StatusOr<DracoCounts> ReadDracoCounts(std::string_view bytes) {
+  return ReadCounts(bytes);
+}
+
+absl::Status CheckDracoCounts(const DracoCounts& counts, const MeshLimits& limits) {
+  // The same words as ValidateMesh's for a decoded mesh.
+  constexpr char kDeclared[] = " (as its Draco header declares; not decoded)";
+  if (counts.faces > limits.max_faces) {
+    return absl::InvalidArgumentError(absl::StrCat("mesh has ", counts.faces,
+                                                   " faces, more than the limit of ",
+                                                   limits.max_faces, kDeclared));
+  }
+  if (counts.points > limits.max_vertices) {
+    return absl::InvalidArgumentError(absl::StrCat("mesh has ", counts.points,
+                                                   " vertices, more than the limit of ",
+                                                   limits.max_vertices, kDeclared));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<Mesh> DecodeDraco(std::string_view bytes, const MeshLimits& limits) {
   try {
-    return Decode(bytes);
+    return Decode(bytes, limits);
   } catch (const std::bad_alloc&) {
     return absl::InvalidArgumentError(absl::StrCat(
         "Draco: the ", bytes.size(), "-byte stream asks for more memory than is available"));
   }
+}
+
+absl::StatusOr<Mesh> DecodeDraco(std::string_view bytes) {
+  MeshLimits limits;
+  limits.max_faces = kMaxDracoFaces;
+  limits.max_vertices = 3 * kMaxDracoFaces;
+  return DecodeDraco(bytes, limits);
 }
 
 }  // namespace blendseg

@@ -17,6 +17,9 @@ namespace blendseg {
 struct MeshLimits {
   // Largest accepted face count. Default 5,000,000.
   uint64_t max_faces = 5'000'000;
+  // Largest accepted vertex count (checked on Draco streams before they
+  // are decoded, and on raw requests). Default 3 x the default max_faces.
+  uint64_t max_vertices = 15'000'000;
 };
 
 // ValidateMesh checks what no repair can fix and returns INVALID_ARGUMENT

@@ -11,6 +11,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include "absl/strings/str_cat.h"
 #include "draco/attributes/geometry_attribute.h"
 #include "draco/compression/encode.h"
 #include "draco/core/encoder_buffer.h"
@@ -24,6 +25,7 @@ namespace {
 
 using ::blendseg::testing::IsOk;
 using ::blendseg::testing::StatusIs;
+using ::testing::_;
 using ::testing::HasSubstr;
 
 // A bumpy 12 x 12 grid with float-exact coordinates whose faces and
@@ -184,8 +186,47 @@ TEST(DracoCodecTest, DeclaredCountsBeyondTheLimitAreRefusedBeforeDecoding) {
                                         : Varint(a) + Varint(2'000'000'000);
     const std::string forged = bytes->substr(0, first) + huge + bytes->substr(pos);
     EXPECT_THAT(DecodeDraco(forged),
-                StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr("declares 2000000000 faces")));
+                StatusIs(absl::StatusCode::kInvalidArgument,
+                         HasSubstr("mesh has 2000000000 faces, more than the limit of 50000000 "
+                                   "(as its Draco header declares; not decoded)")));
   }
+}
+
+// The counts are read without decoding, for both encodings, and checked
+// against the caller's limits before Draco allocates for them.
+TEST(DracoCodecTest, DeclaredCountsAreReadAndCheckedAgainstTheCallersLimits) {
+  const Mesh mesh = ShuffledBumpyGrid();
+  for (const bool sequential : {true, false}) {
+    SCOPED_TRACE(sequential);
+    DracoEncodeOptions options;
+    options.preserve_order = sequential;
+    absl::StatusOr<std::string> bytes = EncodeDraco(mesh, options);
+    ASSERT_THAT(bytes, IsOk());
+    absl::StatusOr<DracoCounts> counts = ReadDracoCounts(*bytes);
+    ASSERT_THAT(counts, IsOk());
+    EXPECT_EQ(counts->faces, mesh.num_faces());
+    EXPECT_EQ(counts->points, mesh.num_vertices());
+
+    MeshLimits limits;
+    limits.max_faces = mesh.num_faces();
+    limits.max_vertices = mesh.num_vertices();
+    EXPECT_THAT(DecodeDraco(*bytes, limits), IsOk());
+    limits.max_faces = mesh.num_faces() - 1;
+    EXPECT_THAT(DecodeDraco(*bytes, limits),
+                StatusIs(absl::StatusCode::kInvalidArgument,
+                         HasSubstr(absl::StrCat("mesh has ", mesh.num_faces(),
+                                                " faces, more than the limit of ",
+                                                mesh.num_faces() - 1))));
+    limits.max_faces = mesh.num_faces();
+    limits.max_vertices = mesh.num_vertices() - 1;
+    EXPECT_THAT(DecodeDraco(*bytes, limits),
+                StatusIs(absl::StatusCode::kInvalidArgument,
+                         HasSubstr(absl::StrCat("mesh has ", mesh.num_vertices(),
+                                                " vertices, more than the limit of ",
+                                                mesh.num_vertices() - 1))));
+  }
+  EXPECT_THAT(ReadDracoCounts(""), StatusIs(absl::StatusCode::kInvalidArgument, _));
+  EXPECT_THAT(ReadDracoCounts("DRACO"), StatusIs(absl::StatusCode::kInvalidArgument, _));
 }
 
 TEST(DracoCodecTest, OldBitstreamVersionsAreRefused) {

@@ -1,14 +1,21 @@
 // The memory guard: the estimate, byte-size flags, the cgroup limit (on a
-// fake cgroup tree), reservation accounting (unit), and BlendSegServer on
-// 127.0.0.1:0 with a budget of a few jobs' estimates, so that admission,
-// refusal and release can be seen over loopback with small meshes.
+// fake cgroup tree), the default budget (on a fake /proc/meminfo),
+// reservation accounting (unit), and BlendSegServer on 127.0.0.1:0 with a
+// budget of a few jobs' estimates, so that admission, refusal and release
+// can be seen over loopback with small meshes; and the enforced limit: a
+// job whose allocations pass its reservation (this binary links
+// server/allocation_tracking.cc, as blendseg-server does) fails alone, as
+// does the bracket_cad sharpen edit that once took the server down, and a
+// Draco stream that declares too much is refused before it is decoded.
 #include <atomic>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <future>
+#include <list>
 #include <memory>
 #include <string>
+#include <thread>
 #include <utility>
 
 #include <gmock/gmock.h>
@@ -17,7 +24,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "client.h"
+#include "common/memory_account.h"
 #include "mesh/draco_codec.h"
+#include "mesh/mesh_io.h"
 #include "pipeline/segment.h"
 #include "server/memory_guard.h"
 #include "server/metrics_scrape.h"
@@ -121,9 +130,29 @@ TEST_F(CgroupTest, V1LimitAndItsUnlimitedValue) {
 
 TEST_F(CgroupTest, NoCgroupFilesMeansNoLimit) { EXPECT_EQ(Limit(), std::nullopt); }
 
-TEST(DefaultMemoryBudgetTest, EightyPercentOfTheLimitOrOff) {
+TEST(DefaultMemoryBudgetTest, EightyPercentOfTheLimitElseHalfThePhysicalMemory) {
   EXPECT_EQ(DefaultMemoryBudget(std::nullopt), 0u);
   EXPECT_EQ(DefaultMemoryBudget(uint64_t{1000} * kMiB), uint64_t{800} * kMiB);
+  EXPECT_EQ(DefaultMemoryBudget(uint64_t{1000} * kMiB, uint64_t{4000} * kMiB),
+            uint64_t{800} * kMiB);
+  // A limit beyond the machine counts as the machine.
+  EXPECT_EQ(DefaultMemoryBudget(uint64_t{8000} * kMiB, uint64_t{4000} * kMiB),
+            uint64_t{3200} * kMiB);
+  EXPECT_EQ(DefaultMemoryBudget(std::nullopt, uint64_t{4000} * kMiB), uint64_t{2000} * kMiB);
+}
+
+TEST_F(CgroupTest, PhysicalMemoryIsMemTotalOfMeminfo) {
+  Write("meminfo",
+        "MemTotal:       16314676 kB\nMemFree:         1000000 kB\nMemAvailable:    9000000 kB\n");
+  EXPECT_THAT(PhysicalMemory((root_ / "meminfo").string()), Optional(uint64_t{16314676} * 1024));
+  // Without a cgroup limit, blendseg-server's default is half of it.
+  EXPECT_EQ(DefaultMemoryBudget(Limit(), PhysicalMemory((root_ / "meminfo").string())),
+            uint64_t{16314676} * 512);
+  Write("meminfo", "MemFree: 12 kB\n");
+  EXPECT_EQ(PhysicalMemory((root_ / "meminfo").string()), std::nullopt);
+  Write("meminfo", "MemTotal: lots\n");
+  EXPECT_EQ(PhysicalMemory((root_ / "meminfo").string()), std::nullopt);
+  EXPECT_EQ(PhysicalMemory((root_ / "missing").string()), std::nullopt);
 }
 
 // ---------------------------------------------------------------------------
@@ -197,6 +226,9 @@ TEST(MemoryGuardTest, ZeroBudgetAdmitsEverythingButStillCounts) {
 
 constexpr int kCubeN = 3;
 constexpr uint64_t kCubeFaces = 12 * kCubeN * kCubeN;
+constexpr uint64_t kCubeVertices = 6 * kCubeN * kCubeN + 2;
+// What a raw cube Segment job reserves.
+const uint64_t kCubeJobBytes = EstimateJobBytes(JobSize{kCubeFaces, kCubeVertices});
 
 v1::SegmentRequest RawCube() {
   v1::SegmentRequest request;
@@ -206,13 +238,16 @@ v1::SegmentRequest RawCube() {
 
 // HoldingRunner counts its calls; while Hold() is in force it holds every
 // call until Release() or the call's cancellation, and it can fail on
-// purpose.
+// purpose. A mesh of Hog(faces) faces makes it report the curvature stage
+// and allocate (and touch) 1 MiB blocks without ever checking the token,
+// up to 256 MiB: only the memory limit can stop it.
 class HoldingRunner {
  public:
   SegmentRunner runner() {
     return [this](const Mesh& mesh, const SegmentOptions& options, const SegmentOutputs& outputs,
                   const MeshLimits& limits,
                   const RunContext& context) -> absl::StatusOr<SegmentResult> {
+      if (mesh.num_faces() == hog_faces_.load()) return Hog(context);
       calls_.fetch_add(1);
       started_.Notify();
       if (fail_.load()) return absl::InternalError("failing on purpose");
@@ -230,13 +265,22 @@ class HoldingRunner {
   }
   void Hold() { hold_.store(true); }
   void Fail() { fail_.store(true); }
+  void Hog(uint64_t faces) { hog_faces_.store(faces); }
   bool WaitStarted() const { return started_.WaitFor(); }
   void Release() { release_.Notify(); }
   int calls() const { return calls_.load(); }
 
  private:
+  static absl::StatusOr<SegmentResult> Hog(const RunContext& context) {
+    context.Report(Stage::kCurvature, 0.0);
+    std::list<std::vector<char>> blocks;
+    for (int i = 0; i < 256; ++i) blocks.emplace_back(size_t{1} << 20, static_cast<char>(i));
+    return absl::InternalError("allocated 256 MiB and nothing stopped it");
+  }
+
   std::atomic<bool> hold_{false};
   std::atomic<bool> fail_{false};
+  std::atomic<uint64_t> hog_faces_{0};
   std::atomic<int> calls_{0};
   Notification started_;
   Notification release_;
@@ -282,13 +326,13 @@ class MemoryGuardServerTest : public ::testing::Test {
 
 TEST_F(MemoryGuardServerTest, SecondJobThatDoesNotFitIsRefusedUntilTheFirstEnds) {
   // Room for one cube job and a half.
-  const uint64_t budget = EstimateJobBytes(kCubeFaces) * 3 / 2;
+  const uint64_t budget = kCubeJobBytes * 3 / 2;
   ASSERT_NO_FATAL_FAILURE(Start(budget));
   EXPECT_EQ(Metric("blendseg_memory_budget_bytes"), static_cast<double>(budget));
   holding_.Hold();
   auto first = SegmentAsync(RawCube());
   ASSERT_TRUE(holding_.WaitStarted());
-  EXPECT_EQ(Reserved(), static_cast<double>(EstimateJobBytes(kCubeFaces)));
+  EXPECT_EQ(Reserved(), static_cast<double>(kCubeJobBytes));
 
   EXPECT_THAT(client_->Segment(RawCube()),
               StatusIs(absl::StatusCode::kResourceExhausted,
@@ -310,14 +354,14 @@ TEST_F(MemoryGuardServerTest, SecondJobThatDoesNotFitIsRefusedUntilTheFirstEnds)
 
 TEST_F(MemoryGuardServerTest, QueuedJobsCountAgainstTheBudget) {
   // Two cube jobs fit, a third does not; one worker, so the second waits.
-  const uint64_t budget = EstimateJobBytes(kCubeFaces) * 5 / 2;
+  const uint64_t budget = kCubeJobBytes * 5 / 2;
   ASSERT_NO_FATAL_FAILURE(Start(budget, /*workers=*/1, /*max_queue=*/4));
   holding_.Hold();
   auto running = SegmentAsync(RawCube());
   ASSERT_TRUE(holding_.WaitStarted());
   auto queued = SegmentAsync(RawCube());
   ASSERT_TRUE(PollUntil([this] { return Metric("blendseg_jobs_queued") == 1; }));
-  EXPECT_EQ(Reserved(), static_cast<double>(2 * EstimateJobBytes(kCubeFaces)));
+  EXPECT_EQ(Reserved(), static_cast<double>(2 * kCubeJobBytes));
   // The queue has room; the memory budget does not.
   EXPECT_THAT(client_->Segment(RawCube()),
               StatusIs(absl::StatusCode::kResourceExhausted,
@@ -340,7 +384,7 @@ TEST_F(MemoryGuardServerTest, JobLargerThanTheWholeBudgetIsRefusedOnAnIdleServer
 }
 
 TEST_F(MemoryGuardServerTest, CancelledJobReleasesItsReservation) {
-  ASSERT_NO_FATAL_FAILURE(Start(EstimateJobBytes(kCubeFaces) * 3 / 2));
+  ASSERT_NO_FATAL_FAILURE(Start(kCubeJobBytes * 3 / 2));
   holding_.Hold();
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + kWaitLimit);
@@ -357,7 +401,7 @@ TEST_F(MemoryGuardServerTest, CancelledJobReleasesItsReservation) {
 }
 
 TEST_F(MemoryGuardServerTest, FailedJobReleasesItsReservation) {
-  ASSERT_NO_FATAL_FAILURE(Start(EstimateJobBytes(kCubeFaces) * 3 / 2));
+  ASSERT_NO_FATAL_FAILURE(Start(kCubeJobBytes * 3 / 2));
   holding_.Fail();
   EXPECT_THAT(client_->Segment(RawCube()),
               StatusIs(absl::StatusCode::kInternal, HasSubstr("on purpose")));
@@ -386,6 +430,186 @@ TEST_F(MemoryGuardServerTest, DracoMeshIsCheckedOnceDecodedBeforeThePipelineRuns
   request.mutable_mesh()->set_draco(*small);
   EXPECT_THAT(client_->Segment(request), IsOk());
   EXPECT_EQ(holding_.calls(), 1);
+}
+
+// ---------------------------------------------------------------------------
+// The enforced limit.
+
+// MaxSampler records the most MemoryAccount::AccountedBytes() (the sum of
+// every running job's accounted bytes, in this process) was while it runs.
+class MaxSampler {
+ public:
+  MaxSampler()
+      : thread_([this] {
+          while (!stop_.load()) {
+            const uint64_t now = MemoryAccount::AccountedBytes();
+            if (now > max_.load()) max_.store(now);
+            std::this_thread::sleep_for(std::chrono::microseconds(200));
+          }
+        }) {}
+  ~MaxSampler() { Stop(); }
+  uint64_t Stop() {
+    stop_.store(true);
+    if (thread_.joinable()) thread_.join();
+    return max_.load();
+  }
+
+ private:
+  std::atomic<bool> stop_{false};
+  std::atomic<uint64_t> max_{0};
+  std::thread thread_;
+};
+
+TEST_F(MemoryGuardServerTest, JobPastItsReservationFailsAloneNamingTheStage) {
+  // Two workers; room for the hog's reservation and a cube job.
+  const Mesh hog_mesh = MakeSubdividedCube(4);
+  const uint64_t hog_bytes =
+      EstimateJobBytes(JobSize{hog_mesh.num_faces(), hog_mesh.num_vertices()});
+  const uint64_t budget = hog_bytes + kCubeJobBytes * 3 / 2;
+  ASSERT_NO_FATAL_FAILURE(Start(budget, /*workers=*/2));
+  holding_.Hog(hog_mesh.num_faces());
+  holding_.Hold();
+  auto other = SegmentAsync(RawCube());
+  ASSERT_TRUE(holding_.WaitStarted());
+
+  MaxSampler sampler;
+  v1::SegmentRequest hog;
+  *hog.mutable_mesh() = ToRawMesh(hog_mesh);
+  const auto start = std::chrono::steady_clock::now();
+  EXPECT_THAT(client_->Segment(hog),
+              StatusIs(absl::StatusCode::kResourceExhausted,
+                       AllOf(HasSubstr(absl::StrCat("job passed its memory reservation of ",
+                                                    FormatBytes(hog_bytes))),
+                             HasSubstr("in stage curvature"))));
+  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(10));
+  EXPECT_THAT(client_->CheckHealth(), IsOk());
+
+  // The other job runs on and succeeds; the jobs never held more than the
+  // budget between them.
+  holding_.Release();
+  ASSERT_EQ(other.wait_for(kWaitLimit), std::future_status::ready);
+  EXPECT_THAT(other.get(), IsOk());
+  EXPECT_LE(sampler.Stop(), budget);
+  EXPECT_TRUE(PollUntil([this] { return Reserved() == 0; }));
+  EXPECT_THAT(client_->Segment(RawCube()), IsOk());
+}
+
+// bracket_cad --sharpen grew to 24 GB in the edit stage until the kernel
+// killed the server. Under a budget it now costs its own call only.
+TEST_F(MemoryGuardServerTest, RunawayBracketSharpenEditFailsInBoundedTime) {
+  absl::StatusOr<Mesh> bracket =
+      ReadMeshFile(std::string(BLENDSEG_SHARED_DIR) + "/data/gt/bracket_cad.ply");
+  ASSERT_THAT(bracket, IsOk());
+  ASSERT_NO_FATAL_FAILURE(Start(uint64_t{1} << 30));
+  v1::EditRequest request;
+  *request.mutable_mesh() = ToRawMesh(*bracket);
+  request.mutable_sharpen();
+  MaxSampler sampler;
+  const auto start = std::chrono::steady_clock::now();
+  EXPECT_THAT(client_->Edit(request),
+              StatusIs(absl::StatusCode::kResourceExhausted,
+                       AllOf(HasSubstr("job passed its memory reservation of "),
+                             HasSubstr("in stage edit"))));
+  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(30));
+  EXPECT_LE(sampler.Stop(),
+            EstimateJobBytes(JobSize{bracket->num_faces(), bracket->num_vertices(),
+                                     JobKind::kEdit}));
+  EXPECT_THAT(client_->CheckHealth(), IsOk());
+  EXPECT_TRUE(PollUntil([this] { return Reserved() == 0; }));
+  EXPECT_THAT(client_->Segment(RawCube()), IsOk());
+}
+
+// The Draco bytes of `mesh` (sequential) with the declared face count, or
+// the point count, replaced by `count`.
+std::string ForgedDraco(const Mesh& mesh, bool faces, uint64_t count) {
+  absl::StatusOr<std::string> bytes = EncodeDraco(mesh, DracoEncodeOptions{});
+  if (!bytes.ok()) return {};
+  auto varint = [](uint64_t v) {
+    std::string out;
+    do {
+      const uint8_t low = v & 0x7f;
+      v >>= 7;
+      out.push_back(static_cast<char>(v != 0 ? (low | 0x80) : low));
+    } while (v != 0);
+    return out;
+  };
+  auto read_varint = [&](size_t* pos) {
+    uint64_t v = 0;
+    for (int shift = 0;; shift += 7) {
+      const uint8_t b = static_cast<uint8_t>((*bytes)[(*pos)++]);
+      v |= static_cast<uint64_t>(b & 0x7f) << shift;
+      if (!(b & 0x80)) return v;
+    }
+  };
+  // "DRACO", version 2.2, type, method, 2 flag bytes, then (sequential)
+  // the face and point counts.
+  size_t pos = 11;
+  const uint64_t declared_faces = read_varint(&pos);
+  const uint64_t declared_points = read_varint(&pos);
+  if (declared_faces != mesh.num_faces()) return {};
+  return bytes->substr(0, 11) + varint(faces ? count : declared_faces) +
+         varint(faces ? declared_points : count) + bytes->substr(pos);
+}
+
+TEST_F(MemoryGuardServerTest, DracoHeaderBeyondTheLimitsIsRefusedBeforeDecoding) {
+  ServerConfig config;
+  config.listen = "127.0.0.1:0";
+  config.metrics_listen = "127.0.0.1:0";
+  config.max_faces = 1000;
+  config.max_vertices = 600;
+  config.max_memory_bytes = uint64_t{1} << 30;
+  absl::StatusOr<std::unique_ptr<BlendSegServer>> server =
+      BlendSegServer::Start(config, holding_.runner());
+  ASSERT_THAT(server, IsOk());
+  server_ = *std::move(server);
+  client::ConnectionOptions options;
+  options.target = absl::StrCat("127.0.0.1:", server_->port());
+  options.timeout = kWaitLimit;
+  absl::StatusOr<std::unique_ptr<client::Client>> c = client::Client::Connect(options);
+  ASSERT_THAT(c, IsOk());
+  client_ = *std::move(c);
+
+  const Mesh mesh = MakeSubdividedCube(4);  // 192 faces, 98 vertices
+  v1::SegmentRequest request;
+  request.mutable_mesh()->set_draco(ForgedDraco(mesh, /*faces=*/true, 2'000'000));
+  ASSERT_FALSE(request.mesh().draco().empty());
+  EXPECT_THAT(client_->Segment(request),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       HasSubstr("mesh has 2000000 faces, more than the limit of 1000 (as its "
+                                 "Draco header declares")));
+  request.mutable_mesh()->set_draco(ForgedDraco(mesh, /*faces=*/false, 3'000'000));
+  EXPECT_THAT(client_->Segment(request),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       HasSubstr("mesh has 3000000 vertices, more than the limit of 600 (as its "
+                                 "Draco header declares")));
+  EXPECT_EQ(Metric("blendseg_rejections_total{reason=\"too_large\"}"), 2);
+  EXPECT_EQ(holding_.calls(), 0);
+  // A raw mesh over the vertex limit is refused on admission.
+  Mesh loose = mesh;
+  loose.positions.resize(601, Eigen::Vector3d::Zero());
+  v1::SegmentRequest raw;
+  *raw.mutable_mesh() = ToRawMesh(loose);
+  EXPECT_THAT(client_->Segment(raw),
+              StatusIs(absl::StatusCode::kInvalidArgument,
+                       HasSubstr("mesh has 601 vertices, more than the limit of 600")));
+  // The honest stream still runs.
+  request.mutable_mesh()->set_draco(ForgedDraco(mesh, /*faces=*/true, mesh.num_faces()));
+  EXPECT_THAT(client_->Segment(request), IsOk());
+  EXPECT_EQ(holding_.calls(), 1);
+}
+
+TEST_F(MemoryGuardServerTest, DracoHeaderIsReservedBeforeDecoding) {
+  // Room for a cube job but not for the 400,000 faces the stream claims.
+  ASSERT_NO_FATAL_FAILURE(Start(EstimateJobBytes(100'000)));
+  v1::SegmentRequest request;
+  request.mutable_mesh()->set_draco(ForgedDraco(MakeSubdividedCube(4), /*faces=*/true, 400'000));
+  ASSERT_FALSE(request.mesh().draco().empty());
+  EXPECT_THAT(client_->Segment(request),
+              StatusIs(absl::StatusCode::kResourceExhausted,
+                       AllOf(HasSubstr("a mesh of 400000 faces needs an estimated "),
+                             HasSubstr("more than the whole memory budget"))));
+  EXPECT_EQ(Metric("blendseg_rejections_total{reason=\"memory\"}"), 1);
+  EXPECT_EQ(holding_.calls(), 0);
 }
 
 }  // namespace
