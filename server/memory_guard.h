@@ -3,13 +3,13 @@
 // server out of memory (and into the OOM killer, which would end every job
 // at once).
 //
-// Every Segment job reserves its estimated peak memory before it is queued
-// and keeps it until it ends in any way; a job whose estimate, added to the
-// reservations of the queued and running jobs, exceeds the budget is
-// refused. A Draco mesh's counts are only read on the worker: it is queued
-// with the base estimate and grows its reservation to the estimate for the
-// counts its header declares before decoding (and fails there with the same
-// RESOURCE_EXHAUSTED if that does not fit).
+// Every Segment and Edit job reserves its estimated peak memory before it
+// is queued and keeps it until it ends in any way; a job whose estimate,
+// added to the reservations of the queued and running jobs, exceeds the
+// budget is refused. A Draco mesh's counts are only read on the worker: it
+// is queued with the base estimate and grows its reservation to the
+// estimate for the counts its header declares before decoding (and fails
+// there with the same RESOURCE_EXHAUSTED if that does not fit).
 //
 // The reservation is also the job's limit: the job runs under a
 // MemoryAccount of that size (lib/common/memory_account.h, counted by

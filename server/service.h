@@ -45,11 +45,14 @@ class BlendSegServiceImpl final : public v1::BlendSegService::CallbackService {
   // call's :path, so health and reflection stay open); this one is for a
   // service registered without them.
 
-  // Segment checks the request (mesh present, raw lengths, face limit,
-  // options, memory estimate), queues a job and streams Progress events and
+  // Segment checks the request (mesh present, raw lengths, face and vertex
+  // limits, options, memory estimate), queues a job and streams Progress events and
   // the result parts. Codes: UNAUTHENTICATED, INVALID_ARGUMENT,
-  // RESOURCE_EXHAUSTED (queue full, or the memory estimate does not fit the
-  // budget), UNAVAILABLE (shutting down), CANCELLED / DEADLINE_EXCEEDED,
+  // RESOURCE_EXHAUSTED (queue full, the memory estimate does not fit the
+  // budget, or the running job passed it: "job passed its memory
+  // reservation of X in stage Y"), INVALID_ARGUMENT also for a Draco header
+  // that declares more faces or points than the limits (before decoding),
+  // UNAVAILABLE (shutting down), CANCELLED / DEADLINE_EXCEEDED,
   // INTERNAL for a pipeline failure.
   grpc::ServerWriteReactor<v1::SegmentResponse>* Segment(
       grpc::CallbackServerContext* context, const v1::SegmentRequest* request) override;
