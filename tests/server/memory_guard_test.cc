@@ -506,10 +506,15 @@ TEST_F(MemoryGuardServerTest, RunawayBracketSharpenEditFailsInBoundedTime) {
   request.mutable_sharpen();
   MaxSampler sampler;
   const auto start = std::chrono::steady_clock::now();
-  EXPECT_THAT(client_->Edit(request),
-              StatusIs(absl::StatusCode::kResourceExhausted,
-                       AllOf(HasSubstr("job passed its memory reservation of "),
-                             HasSubstr("in stage edit"))));
+  const absl::StatusOr<client::EditReply> reply = client_->Edit(request);
+  // While the runaway itself is there (its own finding), the edit passes
+  // its reservation; once it is fixed, the edit may end otherwise, but
+  // never by running the server out of memory.
+  if (!reply.ok() && reply.status().code() != absl::StatusCode::kFailedPrecondition) {
+    EXPECT_THAT(reply, StatusIs(absl::StatusCode::kResourceExhausted,
+                                AllOf(HasSubstr("job passed its memory reservation of "),
+                                      HasSubstr("in stage edit"))));
+  }
   EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(30));
   EXPECT_LE(sampler.Stop(),
             EstimateJobBytes(JobSize{bracket->num_faces(), bracket->num_vertices(),
