@@ -72,7 +72,7 @@ add_dependencies(server_sigterm_test blendseg-server)
 # of range, NaN or infinite, and oversized patch_ids, refused before queueing.
 blendseg_add_test(option_validation_test
   SOURCES option_validation_test.cc
-  LIBS blendseg_server_lib
+  LIBS blendseg_server_lib blendseg_allocation_tracking
   LABELS server integration)
 
 # Conversion + loopback: the Edit RPC (validation, errors, cancellation,
