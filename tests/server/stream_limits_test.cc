@@ -96,7 +96,8 @@ SegmentRunner ReturnCountingRunner(std::shared_ptr<std::atomic<int>> returned) {
 
 TEST(WriteStallTest, ClientThatNeverReadsHoldsItsReservationUntilTheStallLimitCancelsIt) {
   constexpr auto kStall = std::chrono::milliseconds(1500);
-  const uint64_t job_bytes = EstimateJobBytes(12ull * kBigCubeN * kBigCubeN);
+  const Mesh cube = MakeSubdividedCube(kBigCubeN);
+  const uint64_t job_bytes = EstimateJobBytes(JobSize{cube.num_faces(), cube.num_vertices()});
   ServerConfig config = LoopbackConfig();
   config.workers = 1;
   config.max_write_stall = kStall;
