@@ -51,6 +51,10 @@ Self-test (--self-test)
   checks the predicted-blend-area computation and the verdict logic, and that
   thresholds.json is well formed.
 
+  Meshes: without --meshes, the list "meshes" of thresholds.json (the 22 iso
+  meshes its floors were set on; the CAD exports and scans in the same folder
+  are scored separately); --meshes WORDS selects any GT mesh by name.
+
   --budget-s (default 600): the time all segmentations may take; a mesh not
   started within it is not run and counts as a failure (a pipeline too slow for
   CI shows up as that, not as a ctest kill).
@@ -747,6 +751,20 @@ def list_gt(gt_dir, filt):
     return names
 
 
+def selected_gt(gt_dir, filt, th):
+    """The meshes a run scores: with --meshes, every GT mesh whose name has one
+    of the words; without, thresholds.json's "meshes" (the set its floors were
+    set on), so that new files in the GT folder do not silently change what
+    ctest scores and how long it takes."""
+    if filt:
+        return list_gt(gt_dir, filt)
+    available = set(list_gt(gt_dir, []))
+    missing = [n for n in th.get("meshes", []) if n not in available]
+    if missing:
+        raise HarnessError("thresholds.json lists meshes the GT folder lacks: %s" % ", ".join(missing))
+    return list(th.get("meshes", [])) or sorted(available)
+
+
 def run_client(client, mesh, server, out_dir, timeout_s=CLIENT_TIMEOUT_S, extra_args=()):
     os.makedirs(out_dir, exist_ok=True)
     res = os.path.join(out_dir, "result.json")
@@ -861,11 +879,11 @@ def main_run(a):
     if "base" not in variants:
         variants.insert(0, "base")
     filt = [w.strip() for w in a.meshes.split(",") if w.strip()] if a.meshes else []
-    names = list_gt(gt_dir, filt)
-    if not names:
-        raise HarnessError("no GT mesh matches --meshes %s" % a.meshes)
     with open(a.thresholds) as fh:
         th = json.load(fh)
+    names = selected_gt(gt_dir, filt, th)
+    if not names:
+        raise HarnessError("no GT mesh matches --meshes %s" % a.meshes)
     errs = validate_thresholds(th, set(list_gt(gt_dir, [])))
     if errs:
         raise HarnessError("thresholds file %s: %s" % (a.thresholds, "; ".join(errs)))
@@ -1069,7 +1087,8 @@ def metric_mismatches(a, b):
 def self_test(a):
     gt_dir = os.path.join(a.shared, "data", "gt")
     filt = [w.strip() for w in a.meshes.split(",") if w.strip()] if a.meshes else []
-    names = list_gt(gt_dir, filt)
+    with open(a.thresholds) as fh:
+        names = selected_gt(gt_dir, filt, json.load(fh))
     if not names:
         raise HarnessError("no GT mesh matches --meshes %s" % a.meshes)
     os.makedirs(a.out, exist_ok=True)
