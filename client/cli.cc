@@ -32,6 +32,7 @@
 #include "result_json.h"
 #include "segment_command.h"
 #include "shapes/shapes.h"
+#include "view_command.h"
 
 namespace blendseg::client {
 namespace {
@@ -276,10 +277,55 @@ std::optional<int> ConnectFlags(const ParsedArgs& a, const CliStreams& s, Connec
   return std::nullopt;
 }
 
+// WriteViewAndReport writes DIR/view.html (segment/edit --html, view).
+int WriteViewAndReport(const std::string& dir, const CliStreams& s) {
+  std::string warning;
+  absl::StatusOr<std::string> html = WriteViewHtml(dir, &warning);
+  if (!warning.empty()) s.err << "warning: " << warning << '\n';
+  if (!html.ok()) return ReportFailure(s, html.status());
+  s.out << "wrote    " << *html << '\n';
+  return kExitOk;
+}
+
+int CmdView(const std::vector<std::string>& args, const CliStreams& s) {
+  ParsedArgs a;
+  if (auto e = Parse("view", args, {{"--png", "--size", "--page-options"}, {}}, &a)) {
+    return ReportUsage(s, *e);
+  }
+  if (a.positionals.size() != 1) return ReportUsage(s, {"view needs exactly one result DIR"});
+  SnapshotOptions snapshot;
+  if (auto size = a.Get("--size")) {
+    const std::vector<std::string> wh = absl::StrSplit(*size, 'x');
+    if (wh.size() != 2 || !absl::SimpleAtoi(wh[0], &snapshot.width) ||
+        !absl::SimpleAtoi(wh[1], &snapshot.height) || snapshot.width < 16 ||
+        snapshot.width > 8192 || snapshot.height < 16 || snapshot.height > 8192) {
+      return ReportUsage(s, {absl::StrCat("--size must be WxH (16..8192 each), got '", *size, "'")});
+    }
+  }
+  snapshot.hash = a.Get("--page-options").value_or("");
+  const auto png = a.Get("--png");
+  if ((a.Get("--size") || !snapshot.hash.empty()) && !png) {
+    return ReportUsage(s, {"--size and --page-options go with --png OUT.png"});
+  }
+  if (png) {
+    snapshot.browser = FindHeadlessBrowser();
+    // Before writing anything: a missing browser is the likely failure.
+    if (snapshot.browser.empty()) return ReportFailure(s, SnapshotPage("", *png, snapshot));
+  }
+  if (const int code = WriteViewAndReport(a.positionals[0], s); code != kExitOk || !png) {
+    return code;
+  }
+  const std::string html = (std::filesystem::path(a.positionals[0]) / "view.html").string();
+  if (absl::Status st = SnapshotPage(html, *png, snapshot); !st.ok()) return ReportFailure(s, st);
+  s.out << "wrote    " << *png << '\n';
+  return kExitOk;
+}
+
 int CmdSegment(const std::vector<std::string>& args, const CliStreams& s) {
   ParsedArgs a;
   const FlagSpec spec = WithConnection(
-      {{"--out", "--option", "--quantization-bits"}, {"--face-initial-class", "--face-curvature"}});
+      {{"--out", "--option", "--quantization-bits"},
+       {"--face-initial-class", "--face-curvature", "--html"}});
   if (auto e = Parse("segment", args, spec, &a)) return ReportUsage(s, *e);
   if (a.positionals.size() != 1) {
     return ReportUsage(s, {"segment needs exactly one INPUT mesh file"});
@@ -301,7 +347,7 @@ int CmdSegment(const std::vector<std::string>& args, const CliStreams& s) {
   display.Finish();
   if (!result.ok()) return ReportFailure(s, result.status());
   PrintSegmentSummary(s.out, *result);
-  return kExitOk;
+  return a.Has("--html") ? WriteViewAndReport(options.out_dir, s) : kExitOk;
 }
 
 // ParseNumber reads a finite double; false for anything else.
@@ -442,7 +488,7 @@ int CmdEdit(const std::vector<std::string>& args, const CliStreams& s) {
       {{"--out", "--option", "--quantization-bits", "--radius", "--scale", "--profile",
         "--add-blends", "--sharp-angle", "--patches", "--edge-length-factor",
         "--remesh-iterations"},
-       {"--sharpen"}});
+       {"--sharpen", "--html"}});
   if (auto e = Parse("edit", args, spec, &a)) return ReportUsage(s, *e);
   if (a.positionals.size() != 1) return ReportUsage(s, {"edit needs exactly one INPUT mesh file"});
   EditCommandOptions options;
@@ -461,7 +507,7 @@ int CmdEdit(const std::vector<std::string>& args, const CliStreams& s) {
   display.Finish();
   if (!result.ok()) return ReportFailure(s, result.status());
   PrintEditSummary(s.out, *result);
-  return kExitOk;
+  return a.Has("--html") ? WriteViewAndReport(options.out_dir, s) : kExitOk;
 }
 
 int CmdInfo(const std::vector<std::string>& args, const CliStreams& s) {
@@ -735,6 +781,14 @@ usage:
       --quantization-bits defaults to 0 here (lossless), so that the mesh outside
       the edit keeps its exact coordinates. Impossible edits (not a blend, no two
       supports, a radius the ball no longer fits) fail with nothing written.
+  blendseg view DIR [--png OUT.png [--size WxH] [--page-options OPTS]]
+      Write DIR/view.html from a segment or edit result folder: one self-contained
+      page (no server, no network) showing the part by class or patch, the blend
+      trajectories and, for an edit, before/after and the edit zone; hover or
+      click a face for its patch. --png: also a snapshot through headless
+      Chromium (chromium-headless-shell), default 1200x800; OPTS: the page's
+      URL options, e.g. state=before&light=0. segment and edit take --html to
+      write view.html directly.
   blendseg info [--server HOST:PORT] [--textproto]
       Server version, limits, stages and the default value of every option.
   blendseg health [--server HOST:PORT] [--service NAME]
@@ -812,9 +866,10 @@ int RunCli(const std::vector<std::string>& args, const CliStreams& streams) {
   if (command == "sample") return CmdSample(rest, streams);
   if (command == "bench") return CmdBench(rest, streams);
   if (command == "load") return CmdLoad(rest, streams);
+  if (command == "view") return CmdView(rest, streams);
   return ReportUsage(streams, {absl::StrCat("unknown command '", command,
                                             "'; commands are segment, edit, info, health, "
-                                            "sample, bench, load, help")});
+                                            "sample, bench, load, view, help")});
 }
 
 }  // namespace blendseg::client
