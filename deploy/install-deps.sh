@@ -18,7 +18,8 @@ set -euo pipefail
 # (deploy/check-k8s.sh). Fuzzing (deploy/fuzz.sh, which deploy/test.sh runs):
 # clang, its libFuzzer and sanitizer runtimes (libclang-rt-14-dev; clang
 # 14 is bookworm's) and llvm-14 for llvm-symbolizer, which names the frames
-# of a crash's stack.
+# of a crash's stack. The result viewer (`blendseg view`) embeds three.js from
+# libjs-three; its browser tests and `view --png` run chromium-headless-shell.
 PACKAGES=(
   build-essential
   cmake
@@ -46,6 +47,8 @@ PACKAGES=(
   clang
   libclang-rt-14-dev
   llvm-14
+  libjs-three
+  chromium-headless-shell
 )
 
 if [[ "${1:-}" == "--print" ]]; then

@@ -43,3 +43,16 @@ blendseg_add_test(edit_command_test
   SOURCES edit_command_test.cc
   LIBS blendseg_client_lib blendseg_server_lib
   LABELS client integration)
+
+# In a real browser: the `blendseg view` page of the sample part (segment) and
+# of an edit, in headless Chromium with software WebGL (tests/browser/). Skipped
+# (exit 77) with a message when chromium-headless-shell or libjs-three is not
+# installed; deploy/install-deps.sh installs both.
+foreach(case segment edit)
+  add_test(NAME browser_view_${case}
+    COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/browser/view_test.py ${case}
+            --blendseg $<TARGET_FILE:blendseg> --server $<TARGET_FILE:blendseg-server>
+            --work ${CMAKE_CURRENT_BINARY_DIR}/browser_view_${case})
+  set_tests_properties(browser_view_${case} PROPERTIES
+    LABELS "browser;client" SKIP_RETURN_CODE 77 TIMEOUT 300)
+endforeach()

@@ -1,0 +1,228 @@
+#!/usr/bin/python3
+"""view_test.py: `blendseg view` pages in a real browser (headless Chromium
+with software WebGL).
+
+  view_test.py segment|edit --blendseg BIN --server BIN --work DIR
+
+Starts a blendseg-server on a free loopback port, writes the sample part,
+segments it (segment) or edits it (edit) with --html, then
+  segment: snapshots the page with `blendseg view --png` (flat colours, no
+    overlays), loads it again with --dump-dom for the page's #status and
+    #stats, and checks that the page logged no error and that every class
+    colour of the legend covers about the share of the picture that the
+    page's camera projects the class onto (#stats.projected_px);
+  edit: checks that the before and after pictures differ, that each shows
+    its own colours (source grey before, class colours after) and the edit
+    zone highlight, and that no error was logged.
+Exits 77 (ctest: skipped) with a message when Chromium or three.js is absent.
+"""
+import argparse
+import json
+import os
+import re
+import shutil
+import socket
+import subprocess
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import png  # noqa: E402
+
+SIZE = (900, 600)
+FLAT = "ui=0&light=0&traj=0&edges=0"  # exact legend colours, nothing drawn over them
+BACKGROUND = (0x1d, 0x21, 0x26)
+
+
+def skip(message):
+    print(f"SKIPPED: {message}")
+    sys.exit(77)
+
+
+def find_browser():
+    env = os.environ.get("BLENDSEG_BROWSER")
+    if env:
+        return env if os.access(env, os.X_OK) else None
+    for name in ("chromium-headless-shell", "chromium"):
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+def run(cmd, **kw):
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=300, **kw)
+    if result.returncode != 0:
+        raise AssertionError(f"{' '.join(cmd)} exited {result.returncode}:\n"
+                             f"{result.stdout}\n{result.stderr}")
+    return result
+
+
+def start_server(binary, work):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    log = open(os.path.join(work, "server.log"), "w")
+    proc = subprocess.Popen([binary, f"--listen=127.0.0.1:{port}"], stdout=log, stderr=log)
+    return proc, f"127.0.0.1:{port}"
+
+
+def wait_healthy(blendseg, target):
+    deadline = time.time() + 30
+    while time.time() < deadline:
+        if subprocess.run([blendseg, "health", "--server", target],
+                          capture_output=True).returncode == 0:
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"server at {target} did not become healthy")
+
+
+def dump_dom(browser, html, fragment, work):
+    """Loads the page like `blendseg view --png` does; returns (status, stats,
+    console errors from the browser's log)."""
+    profile = os.path.join(work, f"profile-{time.time_ns()}")
+    url = "file://" + os.path.abspath(html) + "#" + fragment
+    cmd = [browser, "--headless", "--no-sandbox", "--use-angle=swiftshader",
+           "--enable-unsafe-swiftshader", "--disable-background-networking",
+           "--disable-component-update", "--disable-sync", "--no-first-run",
+           "--hide-scrollbars", "--force-device-scale-factor=1", "--enable-logging=stderr",
+           "--v=0", f"--user-data-dir={profile}", f"--window-size={SIZE[0]},{SIZE[1]}",
+           "--virtual-time-budget=30000", "--dump-dom", url]
+    result = run(cmd)
+    status = re.search(r'<div id="status">([^<]*)</div>', result.stdout)
+    stats = re.search(r'<div id="stats">([^<]*)</div>', result.stdout)
+    errors = [line for line in result.stderr.splitlines()
+              if "Uncaught" in line or ":ERROR:CONSOLE" in line]
+    return (status.group(1) if status else "(no #status)",
+            json.loads(stats.group(1).replace("&quot;", '"')) if stats else None, errors)
+
+
+def check_page(browser, html, fragment, work):
+    status, stats, errors = dump_dom(browser, html, fragment, work)
+    print(f"page #{fragment}: {status}")
+    assert status.startswith("ok "), f"the page reports: {status}"
+    assert not errors, "the browser logged errors:\n" + "\n".join(errors)
+    return stats
+
+
+def snapshot(blendseg, folder, fragment, out):
+    run([blendseg, "view", folder, "--png", out, "--size", f"{SIZE[0]}x{SIZE[1]}",
+         "--page-options", fragment])
+    width, height, rows = png.read_png(out)
+    assert (width, height) == SIZE, f"{out} is {width}x{height}, expected {SIZE}"
+    return png.colour_counts(rows)
+
+
+def near(counts, rgb, tolerance=2):
+    """Pixels within `tolerance` per channel of rgb."""
+    return sum(n for c, n in counts.items()
+               if all(abs(a - b) <= tolerance for a, b in zip(c, rgb)))
+
+
+def zone_pixels(counts):
+    # The zone overlay is magenta (#ff2bd6) at 45 % over the surface.
+    return sum(n for (r, g, b), n in counts.items() if r > 180 and b > 120 and g < 150)
+
+
+def test_segment(args, target, browser):
+    part = os.path.join(args.work, "part.ply")
+    folder = os.path.join(args.work, "seg")
+    run([args.blendseg, "sample", part])
+    run([args.blendseg, "segment", part, "--out", folder, "--html", "--server", target])
+    assert os.path.isfile(os.path.join(folder, "view.html"))
+    stats = check_page(browser, os.path.join(folder, "view.html"), FLAT, args.work)
+    # The page's classes are result.json's: area per class from the page's
+    # own mesh against the patches' areas.
+    with open(os.path.join(folder, "result.json")) as f:
+        result = json.load(f)
+    json_area = {}
+    for p in result["patches"]:
+        json_area[p["class"]] = json_area.get(p["class"], 0) + p["area"]
+    assert set(json_area) == set(stats["area"]), (json_area, stats["area"])
+    for cls, area in json_area.items():
+        page_share = stats["area"][cls] / sum(stats["area"].values())
+        assert abs(page_share - area / sum(json_area.values())) < 0.01, (cls, page_share)
+    counts = snapshot(args.blendseg, folder, FLAT, os.path.join(args.work, "segment.png"))
+    total = SIZE[0] * SIZE[1]
+    assert (stats["width"], stats["height"]) == SIZE, stats
+    projected = stats["projected_px"]
+    assert len(projected) >= 2, f"expected planes and blends in view: {projected}"
+    matched = 0
+    for cls, expected_px in sorted(projected.items()):
+        got = near(counts, stats["colours"][cls])
+        matched += got
+        expected, share = expected_px / total, got / total
+        print(f"  {cls:9s} expected {100 * expected:5.1f} % of the picture, "
+              f"found {100 * share:5.1f} %")
+        assert abs(share - expected) <= 0.01 + 0.05 * expected, \
+            f"{cls}: {100 * share:.2f} % of the pixels, projected {100 * expected:.2f} %"
+    background = near(counts, BACKGROUND)
+    other = total - matched - background
+    print(f"  background {100 * background / total:.1f} %, other colours "
+          f"{100 * other / total:.2f} %")
+    assert other <= 0.01 * total, f"{other} pixels are neither a class colour nor background"
+
+
+def test_edit(args, target, browser):
+    part = os.path.join(args.work, "part.ply")
+    folder = os.path.join(args.work, "edit")
+    run([args.blendseg, "sample", part])
+    run([args.blendseg, "edit", part, "--out", folder, "--scale", "1.6", "--html",
+         "--server", target])
+    html = os.path.join(folder, "view.html")
+    pictures = {}
+    for state in ("before", "after"):
+        fragment = f"{FLAT}&state={state}"
+        stats = check_page(browser, html, fragment, args.work)
+        pictures[state] = snapshot(args.blendseg, folder, fragment,
+                                   os.path.join(args.work, f"edit-{state}.png"))
+    total = SIZE[0] * SIZE[1]
+    before, after = pictures["before"], pictures["after"]
+    grey, plane, blend = stats["colours"]["source"], stats["colours"]["plane"], \
+        stats["colours"]["blend"]
+    print(f"  before: source grey {100 * near(before, grey) / total:.1f} %, zone "
+          f"{100 * zone_pixels(before) / total:.1f} %, plane colour "
+          f"{100 * near(before, plane) / total:.1f} %")
+    print(f"  after:  plane {100 * near(after, plane) / total:.1f} %, zone "
+          f"{100 * zone_pixels(after) / total:.1f} %, source grey "
+          f"{100 * near(after, grey) / total:.1f} %")
+    assert near(before, grey) > 0.02 * total and near(before, plane) == 0
+    assert near(after, plane) > 0.02 * total and near(after, grey) == 0
+    assert zone_pixels(before) > 0.02 * total and zone_pixels(after) > 0.02 * total
+    # Without the zone highlight, the blends show in their class colour.
+    counts = snapshot(args.blendseg, folder, f"{FLAT}&state=after&zone=0",
+                      os.path.join(args.work, "edit-after-nozone.png"))
+    assert zone_pixels(counts) == 0 and near(counts, blend) > 0.02 * total
+    differing = sum(abs(before.get(c, 0) - after.get(c, 0)) for c in set(before) | set(after))
+    print(f"  before/after colour histograms differ by {100 * differing / (2 * total):.1f} %")
+    assert differing > 0.1 * total
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("case", choices=["segment", "edit"])
+    parser.add_argument("--blendseg", required=True)
+    parser.add_argument("--server", required=True)
+    parser.add_argument("--work", required=True)
+    args = parser.parse_args()
+    browser = find_browser()
+    if not browser:
+        skip("no headless browser: install chromium-headless-shell "
+             "(bash deploy/install-deps.sh), or set BLENDSEG_BROWSER")
+    three = os.environ.get("BLENDSEG_THREE_DIR", "/usr/share/javascript/three")
+    if not os.path.isfile(os.path.join(three, "three.min.js")):
+        skip(f"three.js is missing from {three}: install libjs-three (bash deploy/install-deps.sh)")
+    shutil.rmtree(args.work, ignore_errors=True)
+    os.makedirs(args.work)
+    server, target = start_server(args.server, args.work)
+    try:
+        wait_healthy(args.blendseg, target)
+        (test_segment if args.case == "segment" else test_edit)(args, target, browser)
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
+    print("PASSED")
+
+
+if __name__ == "__main__":
+    main()
