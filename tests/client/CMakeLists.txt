@@ -3,6 +3,7 @@
 # Unit tests: JSON writer, result.json, --option, progress display, CLI usage.
 blendseg_add_test(client_unit_test
   SOURCES result_json_test.cc option_path_test.cc progress_test.cc trajectories_ply_test.cc
+          view_command_test.cc
   LIBS blendseg_client_lib
   LABELS client)
 
