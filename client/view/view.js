@@ -400,7 +400,7 @@
       renderer.setSize(container.clientWidth, container.clientHeight);
       render();
     });
-    setupPicking(renderer, camera, function () {
+    var pick = setupPicking(renderer, camera, function () {
       return state.showBefore ? {mesh: beforeMesh, m: before} : {mesh: afterMesh, m: after};
     }, function (f, m) {
       if (m === after) return patchText(patchById.get(facePatch[f]) || {id: facePatch[f]}, f);
@@ -409,6 +409,10 @@
 
     fit();
     apply();
+    if (opt.pick) {  // #pick=X,Y: as a click there (for the tests)
+      var xy = opt.pick.split(',').map(Number);
+      pick(xy[0], xy[1]);
+    }
     var width = renderer.domElement.width, height = renderer.domElement.height;
     var shown = state.showBefore ? before : after;
     var proj = projectedAreas(shown, state.showBefore ? function () { return 'source'; } : classOf,
@@ -480,6 +484,8 @@
       pick(e.offsetX, e.offsetY);
       pinned = $('info').textContent !== '';  // click pins the info; click outside unpins
     });
+    // A pick from the page's #pick option is pinned like a click.
+    return function (x, y) { pick(x, y); pinned = $('info').textContent !== ''; };
   }
 
   try {

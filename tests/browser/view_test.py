@@ -105,12 +105,43 @@ def check_page(browser, html, fragment, work):
     return stats
 
 
-def snapshot(blendseg, folder, fragment, out):
+def snapshot(blendseg, folder, fragment, out, rows_out=None):
     run([blendseg, "view", folder, "--png", out, "--size", f"{SIZE[0]}x{SIZE[1]}",
          "--page-options", fragment])
     width, height, rows = png.read_png(out)
     assert (width, height) == SIZE, f"{out} is {width}x{height}, expected {SIZE}"
+    if rows_out is not None:
+        rows_out.extend(rows)
     return png.colour_counts(rows)
+
+
+def interior_pixel(rows, rgb):
+    """A pixel of colour rgb whose 7x7 neighbourhood has that colour too,
+    nearest the picture's centre; None when there is none."""
+    want, best = bytes(rgb), None
+    for y in range(3, SIZE[1] - 3, 4):
+        for x in range(3, SIZE[0] - 3, 4):
+            if rows[y][3 * x:3 * x + 3] != want:
+                continue
+            if all(rows[y + dy][3 * (x - 3):3 * (x + 4)] == want * 7 for dy in range(-3, 4)):
+                d = (x - SIZE[0] / 2) ** 2 + (y - SIZE[1] / 2) ** 2
+                if best is None or d < best[0]:
+                    best = (d, x, y)
+    return best[1:] if best else None
+
+
+def picked_info(browser, html, fragment, work):
+    """#info after the page's #pick: the hover / click text."""
+    profile = os.path.join(work, f"profile-{time.time_ns()}")
+    cmd = [browser, "--headless", "--no-sandbox", "--use-angle=swiftshader",
+           "--enable-unsafe-swiftshader", "--disable-background-networking",
+           "--disable-component-update", "--disable-sync", "--no-first-run",
+           "--hide-scrollbars", "--force-device-scale-factor=1", f"--user-data-dir={profile}",
+           f"--window-size={SIZE[0]},{SIZE[1]}", "--virtual-time-budget=30000", "--dump-dom",
+           "file://" + os.path.abspath(html) + "#" + fragment]
+    out = run(cmd).stdout
+    info = re.search(r'<div id="info" class="panel hidden">([^<]*)</div>', out)
+    return info.group(1) if info else ""
 
 
 def near(counts, rgb, tolerance=2):
@@ -142,7 +173,8 @@ def test_segment(args, target, browser):
     for cls, area in json_area.items():
         page_share = stats["area"][cls] / sum(stats["area"].values())
         assert abs(page_share - area / sum(json_area.values())) < 0.01, (cls, page_share)
-    counts = snapshot(args.blendseg, folder, FLAT, os.path.join(args.work, "segment.png"))
+    rows = []
+    counts = snapshot(args.blendseg, folder, FLAT, os.path.join(args.work, "segment.png"), rows)
     total = SIZE[0] * SIZE[1]
     assert (stats["width"], stats["height"]) == SIZE, stats
     projected = stats["projected_px"]
@@ -161,6 +193,21 @@ def test_segment(args, target, browser):
     print(f"  background {100 * background / total:.1f} %, other colours "
           f"{100 * other / total:.2f} %")
     assert other <= 0.01 * total, f"{other} pixels are neither a class colour nor background"
+
+    # Clicking a face of each class colour tells that class, its patch and fit.
+    patches = {p["id"]: p for p in result["patches"]}
+    for cls in sorted(projected):
+        xy = interior_pixel(rows, stats["colours"][cls])
+        assert xy, f"no {cls} area of 7x7 pixels in the picture"
+        info = picked_info(browser, os.path.join(folder, "view.html"),
+                           f"{FLAT}&pick={xy[0]},{xy[1]}", args.work)
+        print(f"  click at {xy}: " + info.replace("\n", " | "))
+        m = re.match(r"face (\d+)\npatch (\d+)  (\w+)\n", info)
+        assert m, f"no face info after a click at {xy}: {info!r}"
+        face, patch = int(m.group(1)), int(m.group(2))
+        assert m.group(3) == cls and patches[patch]["class"] == cls
+        assert result["face_patch"][face] == patch
+        assert "fit rms" in info and ("radius" in info) == (cls == "blend")
 
 
 def test_edit(args, target, browser):
