@@ -757,7 +757,7 @@ std::string UsageText() {
 usage:
   blendseg segment INPUT --out DIR [--server HOST:PORT] [--option NAME=VALUE ...]
                    [--timeout S] [--lb round_robin|pick_first] [--quantization-bits N]
-                   [--face-initial-class] [--face-curvature]
+                   [--face-initial-class] [--face-curvature] [--html]
       Segment one mesh (.ply .obj .off .stl .drc) and write DIR/result.json and
       DIR/segmentation.ply (input faces coloured by patch). Face i of the results
       is face i of INPUT. --quantization-bits: Draco position bits, default 20,
@@ -767,6 +767,7 @@ usage:
                 (--radius R | --scale S | --profile A:B | --sharpen | --add-blends R)
                 [--patches ID,ID,...] [--sharp-angle DEG] [--option NAME=VALUE ...]
                 [--edge-length-factor F] [--remesh-iterations N] [--quantization-bits N]
+                [--html]
       Edit the rolling-ball blends of one mesh (paper 5.3) and write DIR/edited.ply,
       DIR/result.json (the edited mesh's segmentation, as segment writes it, plus
       an "edit" object), DIR/segmentation.ply and DIR/trajectories.ply.

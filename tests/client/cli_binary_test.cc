@@ -287,6 +287,37 @@ TEST_F(CliSecureTest, BadSecurityFlagsExitTwoAndUnreadableFilesExitOne) {
   EXPECT_THAT(r.err, HasSubstr("holds no token"));
 }
 
+TEST_F(CliBinaryTest, SegmentHtmlAndViewWriteTheViewerPageAndViewChecksItsFlags) {
+  if (!std::filesystem::exists("/usr/share/javascript/three/three.min.js")) {
+    GTEST_SKIP() << "libjs-three is not installed (bash deploy/install-deps.sh)";
+  }
+  ASSERT_THAT(WriteMeshFile(Path("part.ply"), SmallRoundedBox()), IsOk());
+  CliResult r = Blendseg({"segment", Path("part.ply"), "--server", Target(), "--out",
+                          Path("out"), "--html"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr(Path("out/view.html")));
+  const std::string page = Slurp(Path("out/view.html"));
+  EXPECT_THAT(page, HasSubstr("REVISION=\"111\""));  // three.js from libjs-three
+  EXPECT_THAT(page, HasSubstr("OrbitControls"));
+  EXPECT_THAT(page, HasSubstr("\"face_patch\""));
+  std::filesystem::remove(Path("out/view.html"));
+  r = Blendseg({"view", Path("out")});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(Slurp(Path("out/view.html")), page);  // the same page both ways
+
+  r = Blendseg({"view", Path("out"), "--size", "800x600"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_THAT(r.err, HasSubstr("--size and --page-options go with --png"));
+  r = Blendseg({"view", Path("out"), "--png", Path("x.png"), "--size", "800"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_THAT(r.err, HasSubstr("--size must be WxH"));
+  r = Blendseg({"view"});
+  EXPECT_EQ(r.code, 2);
+  r = Blendseg({"view", Path("nothing")});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_THAT(r.err, HasSubstr("error: NOT_FOUND: "));
+}
+
 TEST_F(CliBinaryTest, SampleWritesTheRoundedBoxWithTrueLabels) {
   const CliResult r = Blendseg({"sample", Path("sample.ply")});
   ASSERT_EQ(r.code, 0) << r.err;
