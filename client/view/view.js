@@ -348,8 +348,8 @@
                  Math.min(1, camera.aspect) * 1.05;
       camera.near = dist / 100; camera.far = dist * 10;
       camera.position.copy(s.center).addScaledVector(dir, dist);
-      camera.updateProjectionMatrix();
       controls.target.copy(s.center);
+      camera.updateProjectionMatrix();
       controls.update();
     }
 
@@ -409,6 +409,8 @@
 
     fit();
     apply();
+    // #press=ID,ID: click these buttons / checkboxes in turn (for the tests).
+    (opt.press || '').split(',').forEach(function (id) { if (id && $(id)) $(id).click(); });
     if (opt.pick) {  // #pick=X,Y: as a click there (for the tests)
       var xy = opt.pick.split(',').map(Number);
       pick(xy[0], xy[1]);

@@ -218,8 +218,9 @@ def test_edit(args, target, browser):
          "--server", target])
     html = os.path.join(folder, "view.html")
     pictures = {}
-    for state in ("before", "after"):
-        fragment = f"{FLAT}&state={state}"
+    # The before / after buttons, as a user clicks them.
+    for state, press in (("before", "before"), ("after", "before,after")):
+        fragment = f"{FLAT}&press={press}"
         stats = check_page(browser, html, fragment, args.work)
         pictures[state] = snapshot(args.blendseg, folder, fragment,
                                    os.path.join(args.work, f"edit-{state}.png"))
@@ -237,7 +238,7 @@ def test_edit(args, target, browser):
     assert near(after, plane) > 0.02 * total and near(after, grey) == 0
     assert zone_pixels(before) > 0.02 * total and zone_pixels(after) > 0.02 * total
     # Without the zone highlight, the blends show in their class colour.
-    counts = snapshot(args.blendseg, folder, f"{FLAT}&state=after&zone=0",
+    counts = snapshot(args.blendseg, folder, f"{FLAT}&press=zone",
                       os.path.join(args.work, "edit-after-nozone.png"))
     assert zone_pixels(counts) == 0 and near(counts, blend) > 0.02 * total
     differing = sum(abs(before.get(c, 0) - after.get(c, 0)) for c in set(before) | set(after))
