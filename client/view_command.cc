@@ -204,6 +204,19 @@ absl::StatusOr<std::string> BuildViewHtml(const ViewInput& input, const std::str
     absl::StrAppend(&three, ForScript(*js), "\n");
   }
 
+  // The page decodes the mesh from one base64 string; browsers cap strings
+  // at about 2^29 characters (V8), so keep well below.
+  constexpr double kMaxBlobBytes = 256.0 * 1024 * 1024;
+  const auto mesh_bytes = [](const Mesh& m) {
+    return 12.0 * static_cast<double>(m.num_vertices() + m.num_faces()) + m.num_faces();
+  };
+  const double bytes = mesh_bytes(input.mesh) + (input.before ? mesh_bytes(*input.before) : 0);
+  if (bytes > kMaxBlobBytes) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "the mesh is too large for a browser page: ", input.mesh.num_faces(), " faces need ",
+        static_cast<int64_t>(bytes / (1024 * 1024)), " MiB of embedded data, at most ",
+        static_cast<int64_t>(kMaxBlobBytes / (1024 * 1024)), " MiB (about 12M faces)"));
+  }
   std::string blob;
   blob.reserve(12 * (input.mesh.num_vertices() + input.mesh.num_faces()));
   AppendMesh(&blob, input.mesh);

@@ -41,7 +41,9 @@ std::string ThreeJsDir();
 // BuildViewHtml is the page for `input`, with three.min.js and
 // examples/js/controls/OrbitControls.js of `three_dir` embedded.
 // Errors: FAILED_PRECONDITION naming the package when three.js is missing;
-// INVALID_ARGUMENT when the mesh is empty.
+// INVALID_ARGUMENT when the mesh is empty; RESOURCE_EXHAUSTED when the
+// embedded mesh data would exceed 256 MiB (about 12M faces), more than a
+// browser decodes from one string.
 absl::StatusOr<std::string> BuildViewHtml(const ViewInput& input, const std::string& three_dir);
 
 // WriteViewHtml loads `dir` (LoadViewInput), builds the page and writes

@@ -185,10 +185,16 @@
     }
     if (p.blend) {
       lines.push('  radius ' + fmt(p.blend.radius));
-      if (p.blend.radius_profile) {
-        lines.push('  profile ' + p.blend.radius_profile.map(function (s) {
+      var prof = p.blend.radius_profile;
+      if (prof && prof.length <= 6) {
+        lines.push('  profile t:r ' + prof.map(function (s) {
           return fmt(s[0]) + ':' + fmt(s[1]);
         }).join(' '));
+      } else if (prof) {  // a dense profile: its range
+        var rs = prof.map(function (s) { return s[1]; });
+        lines.push('  profile ' + prof.length + ' samples, r ' + fmt(Math.min.apply(null, rs)) +
+                   ' .. ' + fmt(Math.max.apply(null, rs)) + ' (start ' + fmt(rs[0]) + ', end ' +
+                   fmt(rs[rs.length - 1]) + ')');
       }
       lines.push('  supports ' + fmt(p.blend.supports || []));
     }
