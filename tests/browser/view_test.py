@@ -92,8 +92,11 @@ def dump_dom(browser, html, fragment, work):
     result = run(cmd)
     status = re.search(r'<div id="status">([^<]*)</div>', result.stdout)
     stats = re.search(r'<div id="stats">([^<]*)</div>', result.stdout)
+    # Every console message counts (the page logs none), except the
+    # software GL driver's performance notes.
     errors = [line for line in result.stderr.splitlines()
-              if "Uncaught" in line or ":ERROR:CONSOLE" in line]
+              if ("CONSOLE" in line or "Uncaught" in line)
+              and "GL Driver Message (OpenGL, Performance" not in line]
     return (status.group(1) if status else "(no #status)",
             json.loads(stats.group(1).replace("&quot;", '"')) if stats else None, errors)
 
