@@ -5,6 +5,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <array>
 #include <chrono>
 #include <cstdlib>
 #include <cstring>
@@ -12,6 +14,8 @@
 #include <fstream>
 #include <sstream>
 #include <thread>
+#include <tuple>
+#include <unordered_map>
 #include <unordered_set>
 
 #include "absl/strings/escaping.h"
@@ -102,6 +106,40 @@ std::vector<uint8_t> ZoneFlags(const Mesh& mesh, const Mesh& other) {
     for (int k = 0; k < 3; ++k) flags[f] |= new_vertex[static_cast<size_t>(mesh.faces[f][k])];
   }
   return flags;
+}
+
+// FaceKey is a face's corner coordinates in a fixed (sorted) order, so the
+// same triangle matches in both meshes whatever its vertex indices.
+using FaceKey = std::array<FloatPoint, 3>;
+struct FaceKeyHash {
+  size_t operator()(const FaceKey& k) const {
+    const FloatPointHash h;
+    return h(k[0]) ^ (h(k[1]) * 31) ^ (h(k[2]) * 961);
+  }
+};
+
+FaceKey KeyOf(const Mesh& mesh, size_t f) {
+  FaceKey key;
+  for (int k = 0; k < 3; ++k) key[k] = ToFloat(mesh.positions[static_cast<size_t>(mesh.faces[f][k])]);
+  std::sort(key.begin(), key.end(), [](const FloatPoint& a, const FloatPoint& b) {
+    return std::tie(a.x, a.y, a.z) < std::tie(b.x, b.y, b.z);
+  });
+  return key;
+}
+
+// SameFaces maps each face of `before` to the face of `after` with the same
+// corners (-1 when the edit replaced it), so that the page can colour the
+// source mesh outside the edit zone by the edited mesh's segmentation.
+std::vector<int32_t> SameFaces(const Mesh& before, const Mesh& after) {
+  std::unordered_map<FaceKey, int32_t, FaceKeyHash> index;
+  index.reserve(after.num_faces());
+  for (size_t f = 0; f < after.num_faces(); ++f) index.emplace(KeyOf(after, f), static_cast<int32_t>(f));
+  std::vector<int32_t> map(before.num_faces(), -1);
+  for (size_t f = 0; f < before.num_faces(); ++f) {
+    const auto it = index.find(KeyOf(before, f));
+    if (it != index.end()) map[f] = it->second;
+  }
+  return map;
 }
 
 template <typename T>
@@ -208,7 +246,7 @@ absl::StatusOr<std::string> BuildViewHtml(const ViewInput& input, const std::str
   // at about 2^29 characters (V8), so keep well below.
   constexpr double kMaxBlobBytes = 256.0 * 1024 * 1024;
   const auto mesh_bytes = [](const Mesh& m) {
-    return 12.0 * static_cast<double>(m.num_vertices() + m.num_faces()) + m.num_faces();
+    return 12.0 * static_cast<double>(m.num_vertices() + m.num_faces()) + 5.0 * m.num_faces();
   };
   const double bytes = mesh_bytes(input.mesh) + (input.before ? mesh_bytes(*input.before) : 0);
   if (bytes > kMaxBlobBytes) {
@@ -223,6 +261,7 @@ absl::StatusOr<std::string> BuildViewHtml(const ViewInput& input, const std::str
   std::vector<uint8_t> zone_after, zone_before;
   if (input.before) {
     AppendMesh(&blob, *input.before);
+    for (const int32_t f : SameFaces(*input.before, input.mesh)) Append(&blob, f);
     zone_after = ZoneFlags(input.mesh, *input.before);
     zone_before = ZoneFlags(*input.before, input.mesh);
     blob.append(zone_after.begin(), zone_after.end());

@@ -22,7 +22,8 @@ struct ViewInput {
   Mesh mesh;                // the segmented mesh (segmentation.ply)
   // For an edit result: the source mesh, when it can be read. The edit zone
   // is derived from it: faces of either mesh with a vertex the other one
-  // does not have (the edit keeps the other vertices bit for bit).
+  // does not have (the edit keeps the other vertices bit for bit); source
+  // faces that the edited mesh still has are shown with their patch.
   std::optional<Mesh> before;
 };
 

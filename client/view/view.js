@@ -62,7 +62,8 @@
   }
 
   // Splits the binary blob (little-endian float32 positions and uint32
-  // corner indices of each mesh, then uint8 zone flags) into typed arrays.
+  // corner indices of each mesh, for an edit the int32 face of the edited
+  // mesh each source face still is, then uint8 zone flags) into typed arrays.
   function readMeshes(meta, buffer) {
     var offset = 0;
     function take(Type, count) {
@@ -76,6 +77,7 @@
     }
     var after = mesh(meta.mesh);
     var before = meta.before ? mesh(meta.before) : null;
+    if (before) before.same = take(Int32Array, before.nf);  // face of `after` or -1
     after.zone = meta.mesh.zone ? take(Uint8Array, after.nf) : null;
     if (before) before.zone = meta.before.zone ? take(Uint8Array, before.nf) : null;
     if (offset !== buffer.byteLength) throw new Error('mesh data has ' + buffer.byteLength +
@@ -319,7 +321,7 @@
     }
     if (before) {
       var beforeGeometry = buildGeometry(before);
-      setFaceColours(beforeGeometry, before.nf, function () { return SOURCE_GREY; });
+
       beforeMesh = new THREE.Mesh(beforeGeometry, lit);
       scene.add(beforeMesh);
       if (before.zone) {
@@ -338,9 +340,16 @@
                  edges: opt.edges !== '0', wire: opt.wire === '1', zone: opt.zone !== '0',
                  showBefore: opt.state === 'before' && !!before};
     function recolour() {
-      setFaceColours(afterGeometry, after.nf, state.colour === 'patch'
+      var colourOf = state.colour === 'patch'
           ? function (f) { return patchColour(facePatch[f]); }
-          : function (f) { return CLASS_COLOURS[classOf(f)]; });
+          : function (f) { return CLASS_COLOURS[classOf(f)]; };
+      setFaceColours(afterGeometry, after.nf, colourOf);
+      // The source mesh: kept faces as in the result, replaced ones grey.
+      if (beforeMesh) {
+        setFaceColours(beforeMesh.geometry, before.nf, function (f) {
+          return before.same[f] >= 0 ? colourOf(before.same[f]) : SOURCE_GREY;
+        });
+      }
     }
     recolour();
 
@@ -410,7 +419,11 @@
       return state.showBefore ? {mesh: beforeMesh, m: before} : {mesh: afterMesh, m: after};
     }, function (f, m) {
       if (m === after) return patchText(patchById.get(facePatch[f]) || {id: facePatch[f]}, f);
-      return 'source face ' + f + (m.zone && m.zone[f] ? '\n(in the edit zone)' : '');
+      var kept = m.same[f];
+      return 'source face ' + f + (kept >= 0
+          ? ', kept as face ' + kept + '\n' + patchText(patchById.get(facePatch[kept]) ||
+                                                        {id: facePatch[kept]}, kept)
+          : '\nreplaced by the edit' + (m.zone && m.zone[f] ? ' (edit zone)' : ''));
     });
 
     fit();
@@ -423,7 +436,9 @@
     }
     var width = renderer.domElement.width, height = renderer.domElement.height;
     var shown = state.showBefore ? before : after;
-    var proj = projectedAreas(shown, state.showBefore ? function () { return 'source'; } : classOf,
+    var proj = projectedAreas(shown, state.showBefore ? function (f) {
+      return before.same[f] >= 0 ? classOf(before.same[f]) : 'source';
+    } : classOf,
                               camera, width, height);
     var colours = {};
     CLASS_ORDER.forEach(function (c) { colours[c] = CLASS_COLOURS[c]; });

@@ -11,9 +11,10 @@ segments it (segment) or edits it (edit) with --html, then
     #stats, and checks that the page logged no error and that every class
     colour of the legend covers about the share of the picture that the
     page's camera projects the class onto (#stats.projected_px);
-  edit: checks that the before and after pictures differ, that each shows
-    its own colours (source grey before, class colours after) and the edit
-    zone highlight, and that no error was logged.
+  edit: switches with the page's buttons and checks that the before and
+    after pictures differ, that both show the class colours outside the edit
+    zone, the zone highlight, the replaced source faces in grey without it,
+    and that no error was logged.
 Exits 77 (ctest: skipped) with a message when Chromium or three.js is absent.
 """
 import argparse
@@ -238,13 +239,20 @@ def test_edit(args, target, browser):
     print(f"  after:  plane {100 * near(after, plane) / total:.1f} %, zone "
           f"{100 * zone_pixels(after) / total:.1f} %, source grey "
           f"{100 * near(after, grey) / total:.1f} %")
-    assert near(before, grey) > 0.02 * total and near(before, plane) == 0
-    assert near(after, plane) > 0.02 * total and near(after, grey) == 0
+    # Outside the zone both show the result's classes; the source's faces
+    # that the edit replaced are grey (under the zone highlight).
+    assert near(before, plane) > 0.02 * total and near(after, plane) > 0.02 * total
+    assert near(after, grey) == 0
     assert zone_pixels(before) > 0.02 * total and zone_pixels(after) > 0.02 * total
     # Without the zone highlight, the blends show in their class colour.
     counts = snapshot(args.blendseg, folder, f"{FLAT}&press=zone",
                       os.path.join(args.work, "edit-after-nozone.png"))
     assert zone_pixels(counts) == 0 and near(counts, blend) > 0.02 * total
+    counts = snapshot(args.blendseg, folder, f"{FLAT}&press=before,zone",
+                      os.path.join(args.work, "edit-before-nozone.png"))
+    print(f"  before without the zone highlight: source grey "
+          f"{100 * near(counts, grey) / total:.1f} %")
+    assert zone_pixels(counts) == 0 and near(counts, grey) > 0.05 * total
     differing = sum(abs(before.get(c, 0) - after.get(c, 0)) for c in set(before) | set(after))
     print(f"  before/after colour histograms differ by {100 * differing / (2 * total):.1f} %")
     assert differing > 0.1 * total

@@ -123,7 +123,12 @@ TEST_F(ViewCommandTest, AnEditEmbedsItsSourceMeshAndMarksTheFacesOfChangedVertic
   std::string blob;
   ASSERT_TRUE(absl::Base64Unescape(
       Element(html, R"(<script type="application/octet-stream" id="mesh-data">)"), &blob));
-  ASSERT_EQ(blob.size(), 2 * (4u * 12 + 2u * 12) + 2 + 2);
+  ASSERT_EQ(blob.size(), 2 * (4u * 12 + 2u * 12) + 2 * 4 + 2 + 2);
+  // Source face 0 is edited face 0; face 1 lost its vertex 3.
+  int32_t same[2];
+  std::memcpy(same, blob.data() + 2 * (4 * 12 + 2 * 12), sizeof(same));
+  EXPECT_EQ(same[0], 0);
+  EXPECT_EQ(same[1], -1);
   EXPECT_EQ(blob.substr(blob.size() - 4), std::string("\x00\x01\x00\x01", 4));
 
   // Without the source file the page shows the edited mesh alone, with a warning.
