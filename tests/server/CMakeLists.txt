@@ -111,3 +111,15 @@ blendseg_add_test(stream_limits_test
   SOURCES stream_limits_test.cc
   LIBS blendseg_server_lib blendseg_client_core
   LABELS server integration)
+
+# Loopback, the real pipeline, one worker: hostile requests (malformed Draco,
+# absurd coordinates, degenerate meshes, every option at NaN/inf/0/negative/
+# huge, absurd edit profiles and id lists) are answered with an expected
+# status within a time bound, and the server keeps serving; with lib's option
+# range table, every option at both ends of its range and just outside. One
+# ctest per case; cases waiting for another change of the hardening issue
+# skip (testing/hostile_case.h, kLanded).
+blendseg_add_test(hostile_test
+  SOURCES hostile_test.cc hostile_ranges_test.cc
+  LIBS blendseg_server_lib blendseg_client_core blendseg_shapes blendseg_option_ranges
+  LABELS server integration)
