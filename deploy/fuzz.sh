@@ -37,7 +37,7 @@ if ! [[ "${fuzz_jobs}" =~ ^[1-9][0-9]*$ ]]; then
   exit 2
 fi
 shared_dir="${BLENDSEG_SHARED_DIR:-${root}/../shared}"
-targets="${BLENDSEG_FUZZ_TARGETS:-draco_decode read_ply read_obj read_off read_stl mesh_repair segment_request}"
+targets="${BLENDSEG_FUZZ_TARGETS:-draco_decode read_ply read_obj read_off read_stl mesh_repair segment_request edit_request pipeline}"
 seed_faces=300   # small seeds mutate fast; a few hundred faces keep real topology
 seed_meshes=4
 max_printed_bytes=16384

@@ -11,8 +11,8 @@
 #        bash deploy/test.sh -R MeshIo       (tests whose name matches)
 # Environment: BLENDSEG_BUILD_DIR (default build), BLENDSEG_JOBS (default: the
 # number of cores) for the builds and the fuzzers run side by side;
-# BLENDSEG_FUZZ_SECONDS per target (default 30: with 7 targets two at a time,
-# about 2 minutes after the ~3-minute fuzz build); BLENDSEG_SKIP_FUZZ=1 skips
+# BLENDSEG_FUZZ_SECONDS per target (default 30: with 9 targets two at a time,
+# about 2.5 minutes after the ~4-minute fuzz build); BLENDSEG_SKIP_FUZZ=1 skips
 # fuzzing (local runs only: CI always fuzzes). deploy/fuzz.sh lists more.
 set -euo pipefail
 

@@ -33,18 +33,21 @@ if(BLENDSEG_BUILD_FUZZERS)
     target_link_options(${lib} INTERFACE -fsanitize=address,undefined)
   endforeach()
   # The pipeline stages are linked (convert.cc calls ValidateSegmentOptions and
-  # ValidateEditSpec, whose files reference every stage) and, beyond those
-  # checks, never run: -O0 halves their compile time (CGAL's skeletonization
-  # 28 s -> 15 s). They still get ASan, as must every file in this build:
+  # ValidateEditSpec, whose files reference every stage) and run only by
+  # fuzz_pipeline, on meshes of a few hundred faces: -O1 (-O0 halved their
+  # compile time, CGAL's skeletonization 28 s -> 15 s, but ran the pipeline
+  # 10-30 times slower). They still get ASan, as must every file in this build:
   # Abseil's hash tables poison their empty slots under ASan, and where the
   # linker keeps an uninstrumented copy of one of their inline functions, a
   # slot stays poisoned (a false use-after-poison in fuzz_make_seeds).
   foreach(lib blendseg_patches blendseg_curvature blendseg_labelling
           blendseg_superfacets blendseg_superfacet_labelling blendseg_fitting
           blendseg_refinement blendseg_blend_fitting blendseg_option_ranges blendseg_editing
-          blendseg_pipeline)
+          blendseg_pipeline blendseg_shapes)
     if(TARGET ${lib})
-      target_compile_options(${lib} PRIVATE -O0 -fsanitize=address)
+      # Coverage too: fuzz_pipeline runs these stages and is guided by them.
+      # -O1, not -O0: at -O0 a 300-face input took over 5 s (1 exec/s).
+      target_compile_options(${lib} PRIVATE -O1 -fsanitize=address -fsanitize=fuzzer-no-link)
     endif()
   endforeach()
   set(BLENDSEG_FUZZ_CONVERT_LIB blendseg_fuzz_convert)
@@ -87,9 +90,14 @@ endforeach()
 blendseg_add_fuzz_target(mesh_repair SOURCE mesh_repair_fuzzer.cc LIBS blendseg_mesh)
 blendseg_add_fuzz_target(segment_request SOURCE segment_request_fuzzer.cc
                          LIBS ${BLENDSEG_FUZZ_CONVERT_LIB})
+blendseg_add_fuzz_target(edit_request SOURCE edit_request_fuzzer.cc
+                         LIBS ${BLENDSEG_FUZZ_CONVERT_LIB})
+blendseg_add_fuzz_target(pipeline SOURCE pipeline_fuzzer.cc
+                         LIBS ${BLENDSEG_FUZZ_CONVERT_LIB} blendseg_shapes)
 
 # The seed corpus builder (deploy/fuzz.sh runs it on /work/shared meshes).
 add_executable(fuzz_make_seeds make_seeds.cc)
+target_include_directories(fuzz_make_seeds PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_link_libraries(fuzz_make_seeds PRIVATE ${BLENDSEG_FUZZ_CONVERT_LIB})
 if(BLENDSEG_BUILD_FUZZERS)
   target_compile_options(fuzz_make_seeds PRIVATE ${BLENDSEG_FUZZ_SANITIZERS})

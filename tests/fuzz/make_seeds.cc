@@ -6,9 +6,12 @@
 // use, in input order), then written for every target into
 // OUT_DIR/<target>/<mesh stem>[.<variant>]: PLY binary and ascii, OBJ, OFF,
 // STL binary and ascii, Draco (lossless sequential, quantised sequential,
-// edgebreaker), the compact encoding of mesh_repair_fuzzer and SegmentRequest
-// messages with a raw and a Draco mesh. A built-in tetrahedron is always
-// written, so the corpora are never empty.
+// edgebreaker), the compact encoding of mesh_repair_fuzzer, SegmentRequest
+// messages with a raw and a Draco mesh and EditRequest messages (one per
+// operation). A built-in tetrahedron is always written, so the corpora are
+// never empty, and so are the mesh-independent pipeline_fuzzer inputs (each
+// generated shape at scale 1, 1e-30 and 1e30, with every option unset, then
+// every option NaN, +inf, 0 and huge in turn).
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -17,6 +20,7 @@
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -27,6 +31,7 @@
 #include "mesh/mesh_io.h"
 #include "pipeline/segment.h"
 #include "server/convert.h"
+#include "testing/option_fields.h"
 
 namespace {
 
@@ -125,6 +130,94 @@ blendseg::v1::SegmentRequest RawRequest(const Mesh& mesh) {
   return request;
 }
 
+// EditRequests for edit_request_fuzzer: every operation, ids, edit options.
+std::vector<std::pair<std::string, blendseg::v1::EditRequest>> EditRequests(const Mesh& mesh) {
+  std::vector<std::pair<std::string, blendseg::v1::EditRequest>> out;
+  blendseg::v1::EditRequest base;
+  *base.mutable_mesh() = RawRequest(mesh).mesh();
+  auto add = [&](std::string name, auto&& set) {
+    blendseg::v1::EditRequest request = base;
+    set(request);
+    out.emplace_back(std::move(name), std::move(request));
+  };
+  auto sample = [](google::protobuf::RepeatedPtrField<blendseg::v1::RadiusSample>* samples,
+                   double t, double r) {
+    blendseg::v1::RadiusSample* s = samples->Add();
+    s->set_t(t);
+    s->set_radius(r);
+  };
+  add("set_radius", [](auto& r) {
+    r.mutable_set_radius()->set_radius(2);
+    r.add_patch_ids(6);
+    r.add_patch_ids(7);
+  });
+  add("scale_radius", [](auto& r) {
+    r.mutable_scale_radius()->set_scale(0.5);
+    r.mutable_edit_options()->set_edge_length_factor(2);
+    r.mutable_edit_options()->set_remesh_iterations(1);
+  });
+  add("radius_profile", [&](auto& r) {
+    sample(r.mutable_radius_profile()->mutable_samples(), 0, 1);
+    sample(r.mutable_radius_profile()->mutable_samples(), 0.5, 2);
+    sample(r.mutable_radius_profile()->mutable_samples(), 1, 1.5);
+  });
+  add("sharpen", [](auto& r) {
+    r.mutable_sharpen();
+    *r.mutable_options() = blendseg::server::OptionsToProto(blendseg::SegmentOptions{});
+  });
+  add("add_blends", [&](auto& r) {
+    r.mutable_add_blends()->set_sharp_angle(0.6);
+    sample(r.mutable_add_blends()->mutable_profile(), 0, 1);
+    sample(r.mutable_add_blends()->mutable_profile(), 1, 2);
+  });
+  return out;
+}
+
+// pipeline_fuzzer inputs (layout in pipeline_fuzzer.cc): shape kind and
+// parameters, scale byte, one selector byte per option field, the edit.
+std::vector<std::pair<std::string, std::string>> PipelineInputs() {
+  const int fields = static_cast<int>(
+      blendseg::testing::OptionFieldsOf(blendseg::v1::SegmentOptions::descriptor()).size());
+  std::vector<std::pair<std::string, std::string>> out;
+  // The edit: operation (0 = set_radius, 4 = add_blends), radius byte
+  // (radius (b + 1) / 16), 3 remeshing rounds.
+  auto input = [&](uint8_t kind, std::string params, uint8_t scale, char selector,
+                   char operation = 0, char radius = 16) {
+    std::string bytes(1, static_cast<char>(kind));
+    bytes += params;
+    bytes += static_cast<char>(scale);
+    bytes += std::string(static_cast<size_t>(fields), selector);
+    bytes += operation;
+    bytes += radius;
+    bytes += '\x03';
+    return bytes;
+  };
+  const std::vector<std::pair<std::string, std::string>> shapes = {
+      {"rounded_box", std::string("\x0a\x08\x06\x1e", 4)},
+      {"icosphere", std::string("\x04\x01\x00\x00", 4)},
+      {"tube", std::string("\x04\x0a\x09\x02", 4)},
+      {"grid", std::string("\x0a\x08\x00\x00", 4)}};
+  for (size_t kind = 0; kind < shapes.size(); ++kind) {
+    const auto& [name, params] = shapes[kind];
+    out.emplace_back(name, input(static_cast<uint8_t>(kind), params, 128, 0));
+    out.emplace_back(name + ".tiny", input(static_cast<uint8_t>(kind), params, 8, 0));
+    out.emplace_back(name + ".huge", input(static_cast<uint8_t>(kind), params, 248, 0));
+  }
+  const std::string box = shapes[0].second;
+  // Radius 0: a sharp box, whose twelve edges add_blends rounds.
+  out.emplace_back("sharp_box.add_blends", input(0, std::string("\x0a\x08\x06\x00", 4), 128, 0, 4, 4));
+  out.emplace_back("rounded_box.options_nan", input(0, box, 128, 6));
+  out.emplace_back("rounded_box.options_inf", input(0, box, 128, 7));
+  out.emplace_back("rounded_box.options_zero", input(0, box, 128, 9));
+  out.emplace_back("rounded_box.options_huge", input(0, box, 128, 11));
+  // Kind 4, the compact mesh: a tetrahedron on the int8 grid.
+  std::string tetra = input(4, std::string(4, '\0'), 128, 0);
+  tetra += std::string("\x03\x00\x00\x00\x40\x00\x00\x00\x40\x00\x00\x00\x40", 13);
+  tetra += std::string("\x00\x02\x01\x00\x01\x03\x00\x03\x02\x01\x02\x03", 12);
+  out.emplace_back("compact_tetrahedron", tetra);
+  return out;
+}
+
 class SeedWriter {
  public:
   explicit SeedWriter(fs::path root) : root_(std::move(root)) {}
@@ -196,6 +289,9 @@ void WriteSeeds(SeedWriter& writer, const std::string& stem, const Mesh& mesh) {
     request.mutable_mesh()->set_draco(*draco);
     writer.Write("segment_request", stem + ".draco.pb", request.SerializeAsString());
   }
+  for (const auto& [name, request] : EditRequests(mesh)) {
+    writer.Write("edit_request", stem + "." + name + ".pb", request.SerializeAsString());
+  }
 }
 
 }  // namespace
@@ -212,6 +308,7 @@ int main(int argc, char** argv) {
     return 2;
   }
   WriteSeeds(writer, "tetrahedron", Tetrahedron());
+  for (const auto& [name, bytes] : PipelineInputs()) writer.Write("pipeline", name, bytes);
   for (int i = 3; i < argc; ++i) {
     const absl::StatusOr<Mesh> mesh = blendseg::ReadMeshFile(argv[i]);
     if (!mesh.ok()) {
