@@ -10,14 +10,16 @@
 //    FAILED_PRECONDITION, NOT_FOUND, RESOURCE_EXHAUSTED, or OK for an input
 //    the pipeline can legitimately process; never INTERNAL or UNKNOWN, and an
 //    error names the field when the case says which;
-//  - the answer came within the case's time bound (kAnswerBound unless it
-//    says otherwise) and the process's peak RSS grew by less than its bound;
+//  - the answer came within the case's time bound (kAnswerBound for
+//    Segment, kEditAnswerBound for Edit) and the process's peak RSS grew by
+//    less than its bound;
 //  - health stays SERVING and the next ordinary request (a 108-face cube) is
 //    served within kFollowUpBound.
 //
-// Cases whose fix is another change of the hardening issue are skipped until
-// that change has landed: see Fix / kLanded below (BLENDSEG_HOSTILE_PENDING=1
-// in the environment runs them anyway, to see them fail).
+// Cases whose fix has not landed yet are skipped until it has: see Fix /
+// kLanded in testing/hostile_case.h (BLENDSEG_HOSTILE_PENDING=1 in the
+// environment runs them anyway, to see them fail). hostile_ranges_test.cc
+// adds every option at the ends of its range.
 #include <algorithm>
 #include <cctype>
 #include <chrono>
