@@ -121,5 +121,6 @@ blendseg_add_test(stream_limits_test
 # skip (testing/hostile_case.h, kLanded).
 blendseg_add_test(hostile_test
   SOURCES hostile_test.cc hostile_ranges_test.cc
-  LIBS blendseg_server_lib blendseg_client_core blendseg_shapes blendseg_option_ranges
+  LIBS blendseg_server_lib blendseg_allocation_tracking blendseg_client_core blendseg_shapes
+       blendseg_option_ranges
   LABELS server integration)

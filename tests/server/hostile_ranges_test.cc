@@ -130,12 +130,22 @@ std::vector<HostileCase> SegmentRangeCases() {
 }
 
 std::vector<HostileCase> EditRangeCases() {
-  return RangeCases<v1::EditRequest>(
+  std::vector<HostileCase> cases = RangeCases<v1::EditRequest>(
       EditOptionRanges(), "edit_options.", v1::EditOptions::descriptor(),
       [] { return SetRadiusOnBlendBox(); },
       [](v1::EditRequest* r) -> google::protobuf::Message* { return r->mutable_edit_options(); },
       // An edit at an accepted setting may still be one that cannot be made.
       {Code::kOk, Code::kFailedPrecondition});
+  for (HostileCase& c : cases) {
+    // Seen at 42a2dd1 with a 1 GiB budget: the edit's reservation does not
+    // grow with the zone's 100-fold face count at factor 0.1.
+    if (c.name == "edit_options_edge_length_factor_Min_Inside") {
+      c = Pending(std::move(c), Fix::kUnassigned,
+                  "RESOURCE_EXHAUSTED \"job passed its memory reservation of 43.0 MiB in stage "
+                  "edit\" at edge_length_factor 0.1 on a 3,296-face box");
+    }
+  }
+  return cases;
 }
 
 INSTANTIATE_TEST_SUITE_P(SegmentOptionRange, HostileTest,

@@ -64,7 +64,7 @@ enum class Fix {
 inline constexpr bool kLanded[] = {
     /*kNone=*/true,
     /*kValidation=*/true,
-    /*kMemory=*/false,
+    /*kMemory=*/true,
     /*kTime=*/false,
     /*kUnassigned=*/false,
 };
@@ -98,6 +98,8 @@ inline constexpr milliseconds kEditAnswerBound{15000};
 inline constexpr milliseconds kFollowUpBound{3000};
 // Deadline of the hostile call itself: past it the server is stalled.
 inline constexpr milliseconds kCallDeadline{30000};
+// The server's memory budget (ServerConfig::max_memory_bytes).
+inline constexpr uint64_t kMemoryBudgetBytes = uint64_t{1} << 30;
 // Default growth of the process's peak RSS (server and client share it).
 inline constexpr int64_t kDefaultRssGrowthMb = 1024;
 
@@ -245,8 +247,12 @@ inline v1::EditRequest SetRadiusOnBlendBox(double radius = 3.0) {
 class HostileTest : public ::testing::TestWithParam<HostileCase> {
  protected:
   void SetUp() override {
-    absl::StatusOr<testing::Loopback> loopback = testing::StartLoopback(
-        testing::LoopbackConfig(/*workers=*/1, /*max_queue=*/4), nullptr, kCallDeadline);
+    // A memory budget, as blendseg-server takes from its cgroup: jobs are
+    // admitted against their estimate and held to their reservation.
+    server::ServerConfig config = testing::LoopbackConfig(/*workers=*/1, /*max_queue=*/4);
+    config.max_memory_bytes = kMemoryBudgetBytes;
+    absl::StatusOr<testing::Loopback> loopback =
+        testing::StartLoopback(config, nullptr, kCallDeadline);
     ASSERT_THAT(loopback, IsOk());
     loopback_ = *std::move(loopback);
     absl::StatusOr<std::unique_ptr<client::Client>> follow_up =
