@@ -31,9 +31,20 @@
 #include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_cat.h"
 #include "common/status_macros.h"
+#include "mesh/part_scale.h"
 
 namespace blendseg {
 namespace {
+
+// PartBoxDiagonal: the bounding-box diagonal of the mesh's PartVertices.
+double PartBoxDiagonal(const Mesh& mesh) {
+  const std::vector<bool> part = PartVertices(mesh);
+  Mesh points;
+  for (size_t v = 0; v < part.size(); ++v) {
+    if (part[v]) points.positions.push_back(mesh.positions[v]);
+  }
+  return ComputeBoundingBox(points).Diagonal();
+}
 
 constexpr size_t kMaxExamples = 16;
 // Loops over faces poll the cancel token once per this many iterations.
@@ -317,7 +328,9 @@ absl::StatusOr<RepairedMesh> Repair(const Mesh& input, const RepairOptions& opti
   }
 
   // 2. Zero-area and 3. duplicate faces, on the welded corners.
-  const double diagonal = ComputeBoundingBox(input).Diagonal();
+  // The bounding box of the part's vertices (mesh/part_scale.h): a vertex no
+  // face uses, or a far outlier, would make every face of the part "zero".
+  const double diagonal = PartBoxDiagonal(input);
   const double area_limit = options.zero_area_tolerance * diagonal * diagonal;
   ActionBuilder zero_area, duplicates;
   int64_t repeated_corner_faces = 0;

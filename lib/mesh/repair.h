@@ -59,7 +59,9 @@ struct RepairOptions {
   // Merge vertices with bitwise-identical positions. Default true.
   bool weld_duplicate_vertices = true;
   // Drop faces with repeated corners or (numerically) zero area: area <=
-  // zero_area_tolerance * (bbox diagonal)^2. Default true / 1e-14.
+  // zero_area_tolerance * (bbox diagonal)^2, the box of the part's vertices
+  // (PartVertices, mesh/part_scale.h: unreferenced vertices and far
+  // outliers left out). Default true / 1e-14.
   bool drop_zero_area_faces = true;
   double zero_area_tolerance = 1e-14;
   // Drop a face whose three vertices (in any order) equal an earlier face's.

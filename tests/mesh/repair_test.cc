@@ -182,6 +182,27 @@ TEST(RepairMeshTest, ZeroAreaToleranceIsRelativeToTheBoundingBox) {
   }
 }
 
+// A vertex no face uses, or a far outlier that one does, is not part of the
+// scale: before, one unreferenced vertex at 1e20 made every face of the part
+// "zero area" and the mesh was refused.
+TEST(RepairMeshTest, FarVerticesDoNotEnterTheZeroAreaTolerance) {
+  for (const bool referenced : {false, true}) {
+    SCOPED_TRACE(referenced ? "a far face" : "an unreferenced vertex");
+    Mesh input = UnitCube();
+    input.positions.emplace_back(1e20, 1e20, 1e20);  // vertex 8
+    if (referenced) {
+      // A face of its own: two vertices near the cube, one far away.
+      input.positions.emplace_back(2, 0, 0);
+      input.positions.emplace_back(2, 1, 0);
+      input.faces.push_back({9, 10, 8});
+    }
+    absl::StatusOr<RepairedMesh> repaired = RepairMesh(input);
+    ASSERT_THAT(repaired, IsOk());
+    EXPECT_EQ(Find(*repaired, RepairKind::kDroppedZeroAreaFaces), nullptr);
+    EXPECT_EQ(repaired->mesh.num_faces(), referenced ? 13u : 12u);
+  }
+}
+
 TEST(RepairMeshTest, DuplicateFaceInAnyCornerOrderKeepsTheFirst) {
   Mesh input = UnitCube();
   input.faces.insert(input.faces.begin(), Triangle{7, 3, 2});  // face 0 duplicates cube face 7

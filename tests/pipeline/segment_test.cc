@@ -173,6 +173,60 @@ TEST(SegmentTest, SameLabelsAfterScalingAndRigidMotion) {
   }
 }
 
+// ExpectSameOnFirstFaces checks that faces 0..n-1 got the same segmentation
+// in `a` and `b`: the same faces share a patch, and the patches have the same
+// class (patch ids may differ).
+void ExpectSameOnFirstFaces(const SegmentResult& a, const SegmentResult& b, size_t n) {
+  ASSERT_GE(a.face_patch.size(), n);
+  ASSERT_GE(b.face_patch.size(), n);
+  std::map<int32_t, int32_t> a_to_b, b_to_a;
+  size_t differing = 0;
+  for (size_t f = 0; f < n; ++f) {
+    const int32_t pa = a.face_patch[f], pb = b.face_patch[f];
+    const bool same = a_to_b.emplace(pa, pb).first->second == pb &&
+                      b_to_a.emplace(pb, pa).first->second == pa &&
+                      a.patches[pa].patch_class == b.patches[pb].patch_class;
+    differing += !same;
+  }
+  EXPECT_EQ(differing, 0u) << "of " << n << " faces";
+}
+
+// A vertex no face uses, far away, is ignored; so is a far outlier that a
+// face uses (a face reaching out to it, or a speck of a triangle): the rest
+// of the part is segmented as without it. Before, the unreferenced vertex
+// made repair drop every face ("no face is left after repair"), and the
+// outliers set the part's scale.
+TEST(SegmentTest, FarOutliersDoNotChangeTheSegmentation) {
+  const LabelledMesh box = TestBox();
+  const size_t n = box.mesh.faces.size();
+  auto reference = Segment(box.mesh);
+  ASSERT_THAT(reference, IsOk());
+  const int32_t first_new = static_cast<int32_t>(box.mesh.positions.size());
+  const Eigen::Vector3d far(1e20, 1e20, 1e20);
+  struct Case {
+    const char* name;
+    std::vector<Eigen::Vector3d> positions;
+    std::vector<Triangle> faces;
+  };
+  const Triangle& t = box.mesh.faces[0];
+  const Eigen::Vector3d near = box.mesh.positions[t[0]] + Eigen::Vector3d(0.5, 0.5, 0.5);
+  const std::vector<Case> cases = {
+      {"unreferenced vertex", {far}, {}},
+      {"face to a far vertex", {far, near}, {{t[0], first_new + 1, first_new}}},
+      {"far speck", {far, far + Eigen::Vector3d(2, 0, 0), far + Eigen::Vector3d(0, 2, 0)},
+       {{first_new, first_new + 1, first_new + 2}}},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    Mesh mesh = box.mesh;
+    mesh.positions.insert(mesh.positions.end(), c.positions.begin(), c.positions.end());
+    mesh.faces.insert(mesh.faces.end(), c.faces.begin(), c.faces.end());
+    auto result = Segment(mesh);
+    ASSERT_THAT(result, IsOk());
+    ExpectSameOnFirstFaces(*reference, *result, n);
+  }
+}
+
 TEST(SegmentTest, DroppedFacesStillGetAPatch) {
   LabelledMesh box = TestBox();
   const size_t original_faces = box.mesh.faces.size();
