@@ -2,7 +2,7 @@
 //
 // Usage: blendseg-server [--listen HOST:PORT] [--workers N] [--max-queue N]
 //          [--max-message-bytes N] [--max-faces N] [--max-vertices N]
-//          [--max-memory BYTES]
+//          [--max-memory BYTES] [--max-job-seconds N]
 //          [--shutdown-grace-ms N]
 //          [--max-connection-age-ms N [--max-connection-age-grace-ms N]]
 //          [--max-concurrent-streams N] [--keepalive-time-ms N]
@@ -73,6 +73,10 @@ constexpr char kUsage[] =
     "                             Suffixes K, M, G, T (powers of 1024), e.g. 6G;\n"
     "                             0 = no limit. Default: 80% of the cgroup memory\n"
     "                             limit if there is one, else half of MemTotal\n"
+    "  --max-job-seconds N        longest a Segment or Edit call may take from its\n"
+    "                             arrival (queueing included), whatever deadline the\n"
+    "                             client set (or none): then DEADLINE_EXCEEDED\n"
+    "                             (default 600)\n"
     "  --shutdown-grace-ms N      on SIGTERM/SIGINT, how long running jobs may finish\n"
     "                             before they are cancelled (default 10000)\n"
     "  --max-connection-age-ms N  send clients a GOAWAY once a connection is N ms old\n"
@@ -220,6 +224,11 @@ bool ParseFlags(int argc, char** argv, Flags* flags, std::string* error) {
       if (!v) return bad_value("a byte count such as 6442450944, 6G or 512M (0 = no limit)");
       config.max_memory_bytes = *v;
       flags->max_memory_set = true;
+    } else if (name == "max-job-seconds") {
+      if (!take_value()) return false;
+      const auto v = ParseInt<int64_t>(value, 1, 31'536'000);
+      if (!v) return bad_value("an integer in 1..31536000");
+      config.max_job_seconds = static_cast<double>(*v);
     } else if (name == "shutdown-grace-ms") {
       if (!take_value()) return false;
       const auto v = ParseInt<int64_t>(value, 0, 86'400'000);

@@ -26,6 +26,8 @@ namespace {
 
 // Messages below this cannot carry a useful result part.
 constexpr int64_t kMinMessageBytes = 64 << 10;
+// A year: a call's deadline is computed as arrival + max_job_seconds.
+constexpr double kMaxJobSeconds = 365.0 * 24 * 3600;
 
 absl::Status ValidateConfig(const ServerConfig& config) {
   if (config.listen.empty()) return absl::InvalidArgumentError("listen address is empty");
@@ -45,6 +47,11 @@ absl::Status ValidateConfig(const ServerConfig& config) {
                                                    config.max_message_bytes));
   }
   if (config.max_faces == 0) return absl::InvalidArgumentError("max_faces must be >= 1, got 0");
+  if (!(config.max_job_seconds > 0) || config.max_job_seconds > kMaxJobSeconds) {
+    return absl::InvalidArgumentError(absl::StrCat("max_job_seconds must be in (0, ",
+                                                   kMaxJobSeconds, "], got ",
+                                                   config.max_job_seconds));
+  }
   if (config.shutdown_grace.count() < 0) {
     return absl::InvalidArgumentError(absl::StrCat("shutdown_grace must be >= 0 ms, got ",
                                                    config.shutdown_grace.count()));

@@ -51,6 +51,11 @@ struct ServerConfig {
   uint64_t max_vertices = 0;
   // On Shutdown, how long in-flight jobs may run before they are cancelled.
   std::chrono::milliseconds shutdown_grace{10'000};
+  // Longest a Segment or Edit call may take, counted from its arrival
+  // (queueing included), so that a client that sets no deadline cannot hold
+  // a worker forever: a call's deadline is the earlier of its client's and
+  // this; past it the call ends DEADLINE_EXCEEDED saying so. Must be > 0.
+  double max_job_seconds = 600;
 
   TlsConfig tls;
   // Accepted bearer tokens; empty = no authentication. When set, every

@@ -250,6 +250,29 @@ StreamReactor<Response>::StreamReactor(BlendSegServiceImpl* service,
       call_->cancel.SetDeadline(call_->deadline);
     }
   }
+  // The server's own limit (ServerConfig::max_job_seconds) when it comes
+  // before the client's deadline: the job stops then, and a cancellation
+  // gRPC reports from then on counts as the deadline's too.
+  const double max_job_seconds = service->config_.max_job_seconds;
+  const Clock::time_point job_limit =
+      call_->received + std::chrono::duration_cast<Clock::duration>(
+                            std::chrono::duration<double>(max_job_seconds));
+  const bool limited_by_server = job_limit < call_->deadline;
+  if (limited_by_server) {
+    call_->deadline = job_limit;
+    call_->client_deadline_from = std::min(call_->client_deadline_from, job_limit);
+    call_->cancel.SetDeadline(job_limit);
+  }
+  // max_job_time_status names the server's limit in a deadline it ended.
+  auto max_job_time_status = [limited_by_server, job_limit, max_job_seconds](
+                                 absl::Status status) {
+    if (!limited_by_server || !absl::IsDeadlineExceeded(status) || Clock::now() < job_limit) {
+      return status;
+    }
+    return absl::DeadlineExceededError(absl::StrCat("the server's maximum job time (",
+                                                    max_job_seconds, " s) passed: ",
+                                                    status.message()));
+  };
 
   MeshLimits limits;
   limits.max_faces = service->config_.max_faces;
@@ -304,7 +327,7 @@ StreamReactor<Response>::StreamReactor(BlendSegServiceImpl* service,
   if (status.ok()) {
     std::shared_ptr<Call> call = call_;
     JobPool::Job job;
-    job.run = [job_body = *std::move(body), call] {
+    job.run = [job_body = *std::move(body), call, max_job_time_status] {
       // The job's allocations, here and on the TBB threads that work for
       // it, are charged to an account limited to its reservation (none
       // without a budget): a job that passes it fails alone.
@@ -336,12 +359,12 @@ StreamReactor<Response>::StreamReactor(BlendSegServiceImpl* service,
         result = absl::UnavailableError(absl::StrCat(
             "server shut down while the job ran (", result.message(), "); retry"));
       }
-      Complete(call, std::move(result));
+      Complete(call, max_job_time_status(std::move(result)));
     };
-    job.drop = [call](const absl::Status& why) {
+    job.drop = [call, max_job_time_status](const absl::Status& why) {
       if (why.code() == absl::StatusCode::kCancelled && CancelledByDeadline(*call)) {
-        Complete(call, absl::DeadlineExceededError(
-                           "deadline exceeded while the job waited for a worker"));
+        Complete(call, max_job_time_status(absl::DeadlineExceededError(
+                           "deadline exceeded while the job waited for a worker")));
       } else {
         Complete(call, why);
       }
@@ -842,6 +865,7 @@ grpc::ServerUnaryReactor* BlendSegServiceImpl::GetServerInfo(
   limits->set_max_faces(config_.max_faces);
   limits->set_workers(static_cast<uint32_t>(pool_->workers()));
   limits->set_max_queue(static_cast<uint32_t>(pool_->max_queue()));
+  limits->set_max_job_seconds(config_.max_job_seconds);
   *response->mutable_default_options() = OptionsToProto(SegmentOptions{});
   for (Stage stage : kStages) response->add_stages(StageToProto(stage));
   RecordFinished(NextRequestId(), "GetServerInfo", context->peer(), absl::OkStatus(), 0,

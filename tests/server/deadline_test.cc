@@ -13,6 +13,7 @@
 // that a client that cancels shortly before its deadline is still recorded
 // CANCELLED.
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <future>
 #include <map>
@@ -104,6 +105,7 @@ class DeadlineClassificationTest : public ::testing::Test {
     config.workers = 1;
     config.max_queue = 2;
     config.shutdown_grace = std::chrono::milliseconds(2000);
+    config.max_job_seconds = max_job_seconds_;
     absl::StatusOr<std::unique_ptr<BlendSegServer>> server =
         BlendSegServer::Start(config, holding_.runner());
     ASSERT_THAT(server, IsOk());
@@ -162,6 +164,7 @@ class DeadlineClassificationTest : public ::testing::Test {
     return std::async(std::launch::async, [this, rpc, context] { return Call(rpc, context); });
   }
 
+  double max_job_seconds_ = 600;  // ServerConfig::max_job_seconds
   HoldingRunner holding_;  // outlives server_'s jobs
   std::unique_ptr<BlendSegServer> server_;
   std::unique_ptr<client::Client> client_;
@@ -254,6 +257,81 @@ TEST_F(DeadlineClassificationTest, CancelShortlyBeforeTheDeadlineStaysCancelled)
   EXPECT_EQ(Delta(RequestsSeries(Rpc::kSegment, "DEADLINE_EXCEEDED")), 0);
   EXPECT_EQ(Delta(CancellationsSeries("cancelled")), 1);
   EXPECT_EQ(Delta(CancellationsSeries("deadline_exceeded")), 0);
+}
+
+// The server's own limit: with max_job_seconds = 1, calls whose client set
+// no deadline end DEADLINE_EXCEEDED about a second after they arrived,
+// running or queued, and the message names the limit.
+class MaxJobTimeTest : public DeadlineClassificationTest {
+ protected:
+  MaxJobTimeTest() { max_job_seconds_ = 1; }
+};
+
+// How late after the limit a call may end: the holding runner polls every
+// millisecond; the rest is the trip back and a loaded machine.
+constexpr auto kMaxJobSlack = std::chrono::milliseconds(500);
+
+TEST_F(MaxJobTimeTest, ACallWithoutDeadlineEndsDeadlineExceededAtTheLimit) {
+  for (Rpc rpc : {Rpc::kSegment, Rpc::kEdit}) {
+    SCOPED_TRACE(RpcName(rpc));
+    grpc::ClientContext context;  // no deadline
+    const SysClock::time_point sent = SysClock::now();
+    const absl::Status status = Call(rpc, &context);
+    const auto took = SysClock::now() - sent;
+    EXPECT_THAT(status, StatusIs(absl::StatusCode::kDeadlineExceeded,
+                                 ::testing::HasSubstr("the server's maximum job time (1 s) passed")));
+    EXPECT_GE(took, std::chrono::milliseconds(1000));
+    EXPECT_LE(took, std::chrono::milliseconds(1000) + kMaxJobSlack);
+    ASSERT_TRUE(WaitRecorded(rpc, 1)) << "the server never recorded the call";
+    EXPECT_EQ(Delta(RequestsSeries(rpc, "DEADLINE_EXCEEDED")), 1);
+  }
+  EXPECT_EQ(Delta(CancellationsSeries("deadline_exceeded")), 2);
+  EXPECT_EQ(Delta(CancellationsSeries("cancelled")), 0);
+}
+
+TEST_F(MaxJobTimeTest, AQueuedCallEndsAtTheLimitToo) {
+  // The first call holds the only worker until its limit; the second, sent
+  // 300 ms later, waits behind it and reaches its own limit 300 ms after.
+  grpc::ClientContext first, second;  // no deadlines
+  const SysClock::time_point sent = SysClock::now();
+  std::future<absl::Status> held = CallAsync(Rpc::kSegment, &first);
+  ASSERT_TRUE(holding_.WaitStarted(1));
+  std::this_thread::sleep_until(sent + std::chrono::milliseconds(300));
+  const absl::Status queued = Call(Rpc::kSegment, &second);
+  const auto took = SysClock::now() - sent;
+  EXPECT_THAT(queued, StatusIs(absl::StatusCode::kDeadlineExceeded,
+                               ::testing::HasSubstr("maximum job time (1 s) passed")));
+  EXPECT_GE(took, std::chrono::milliseconds(1300));
+  EXPECT_LE(took, std::chrono::milliseconds(1300) + kMaxJobSlack);
+  ASSERT_EQ(held.wait_for(kWaitLimit), std::future_status::ready);
+  EXPECT_THAT(held.get(), StatusIs(absl::StatusCode::kDeadlineExceeded,
+                                   ::testing::HasSubstr("maximum job time (1 s) passed")));
+  ASSERT_TRUE(WaitRecorded(Rpc::kSegment, 2)) << "the server never recorded both calls";
+  EXPECT_EQ(Delta(RequestsSeries(Rpc::kSegment, "DEADLINE_EXCEEDED")), 2);
+}
+
+TEST_F(MaxJobTimeTest, AnEarlierClientDeadlineStaysTheClients) {
+  grpc::ClientContext context;
+  context.set_deadline(SysClock::now() + std::chrono::milliseconds(502));
+  const absl::Status status = Call(Rpc::kSegment, &context);
+  EXPECT_THAT(status, StatusIs(absl::StatusCode::kDeadlineExceeded, _));
+  EXPECT_THAT(std::string(status.message()), ::testing::Not(::testing::HasSubstr("maximum")));
+}
+
+TEST_F(MaxJobTimeTest, GetServerInfoReportsTheLimit) {
+  absl::StatusOr<v1::GetServerInfoResponse> info = client_->GetServerInfo();
+  ASSERT_THAT(info, IsOk());
+  EXPECT_EQ(info->limits().max_job_seconds(), 1);
+}
+
+TEST(MaxJobTimeConfigTest, ANonPositiveLimitIsRefused) {
+  for (double seconds : {0.0, -1.0, std::nan("")}) {
+    ServerConfig config;
+    config.listen = "127.0.0.1:0";
+    config.max_job_seconds = seconds;
+    EXPECT_THAT(BlendSegServer::Start(config),
+                StatusIs(absl::StatusCode::kInvalidArgument, ::testing::HasSubstr("max_job_seconds")));
+  }
 }
 
 }  // namespace
