@@ -1,6 +1,7 @@
 #include "curvature/curvature.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 
 #include <Eigen/Eigenvalues>
@@ -72,11 +73,29 @@ absl::StatusOr<FaceCurvature> ComputeFaceCurvature(const Mesh& mesh, const FaceG
   const double radius2 = radius * radius;
   if (absl::Status status = context.Check(Stage::kCurvature); !status.ok()) return status;
 
-  auto EstimateAt = [&](int32_t f, std::vector<int32_t>& stamp, std::vector<int32_t>& ball) {
+  // A large radius makes one face's gather visit most of the mesh, and the
+  // stage O(#F^2): each thread polls the token itself every kFacesPerCheck
+  // faces its gathers visited (within a gather and across them), and the
+  // first to see it set stops the rest (ParallelFor then returns the
+  // token's status).
+  constexpr int64_t kFacesPerCheck = 4096;
+  std::atomic<bool> stop{false};
+  auto StopNow = [&]() {
+    if (context.cancel == nullptr || !context.cancel->IsCancelled()) return false;
+    stop.store(true, std::memory_order_relaxed);
+    return true;
+  };
+  auto EstimateAt = [&](int32_t f, std::vector<int32_t>& stamp, std::vector<int32_t>& ball,
+                        int64_t& until_check) {
+    if (stop.load(std::memory_order_relaxed)) return;
     ball.clear();
     ball.push_back(f);
     stamp[f] = f;
     for (size_t head = 0; head < ball.size(); ++head) {
+      if (--until_check <= 0) {
+        until_check = kFacesPerCheck;
+        if (StopNow()) return;
+      }
       const int32_t g = ball[head];
       for (int k = 0; k < 3; ++k) {
         const int32_t h = graph.Neighbour(g, k);
@@ -145,6 +164,7 @@ absl::StatusOr<FaceCurvature> ComputeFaceCurvature(const Mesh& mesh, const FaceG
   struct Scratch {
     std::vector<int32_t> stamp;
     std::vector<int32_t> ball;
+    int64_t until_check = 0;  // faces to visit before the next poll
   };
   tbb::enumerable_thread_specific<Scratch> scratch;
   auto estimate_range = [&](int64_t begin, int64_t end) {
@@ -153,7 +173,7 @@ absl::StatusOr<FaceCurvature> ComputeFaceCurvature(const Mesh& mesh, const FaceG
     std::vector<int32_t>& stamp = local.stamp;
     std::vector<int32_t>& ball = local.ball;
     for (int32_t f = static_cast<int32_t>(begin); f < static_cast<int32_t>(end); ++f) {
-      EstimateAt(f, stamp, ball);
+      EstimateAt(f, stamp, ball, local.until_check);
     }
   };
   if (absl::Status status = ParallelFor(num_faces, context, Stage::kCurvature, estimate_range);

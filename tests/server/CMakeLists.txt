@@ -96,6 +96,14 @@ target_link_libraries(stage_cancel_test PRIVATE
 add_test(NAME stage_cancel_test COMMAND stage_cancel_test)
 set_tests_properties(stage_cancel_test PROPERTIES LABELS "server;integration" TIMEOUT 300)
 
+# Loopback, the real pipeline: a Segment job whose options make a stage run
+# for minutes is stopped there by its deadline or a cancel; the worker must
+# be free within 100 ms.
+blendseg_add_test(option_cancel_test
+  SOURCES option_cancel_test.cc
+  LIBS blendseg_server_lib blendseg_client_core blendseg_shapes
+  LABELS server integration)
+
 # Loopback: calls whose client deadline (over a second: gRPC rounds the
 # timeout it sends up) passes while their job runs or waits are recorded
 # DEADLINE_EXCEEDED; a cancel shortly before the deadline stays CANCELLED.
@@ -124,3 +132,8 @@ blendseg_add_test(hostile_test
   LIBS blendseg_server_lib blendseg_allocation_tracking blendseg_client_core blendseg_shapes
        blendseg_option_ranges
   LABELS server integration)
+
+# Not a test: how long RunSegmentation overruns its deadline for a mesh and
+# options (cancel_probe_tool.cc). Built on demand.
+add_executable(cancel_probe_tool EXCLUDE_FROM_ALL cancel_probe_tool.cc)
+target_link_libraries(cancel_probe_tool PRIVATE blendseg_server_lib blendseg_client_lib)
