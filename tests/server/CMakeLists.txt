@@ -96,12 +96,12 @@ target_link_libraries(stage_cancel_test PRIVATE
 add_test(NAME stage_cancel_test COMMAND stage_cancel_test)
 set_tests_properties(stage_cancel_test PROPERTIES LABELS "server;integration" TIMEOUT 300)
 
-# Loopback, the real pipeline: a Segment job whose options make a stage run
-# for minutes is stopped there by its deadline or a cancel; the worker must
-# be free within 100 ms.
+# Loopback, the real pipeline: a Segment job whose mesh and options make a
+# stage run for minutes is stopped there by its deadline or a cancel; the
+# worker must be free within 100 ms.
 blendseg_add_test(option_cancel_test
   SOURCES option_cancel_test.cc
-  LIBS blendseg_server_lib blendseg_client_core blendseg_shapes
+  LIBS blendseg_server_lib blendseg_client_core
   LABELS server integration)
 
 # Loopback: calls whose client deadline (over a second: gRPC rounds the

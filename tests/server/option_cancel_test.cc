@@ -1,9 +1,9 @@
-// Option values that make a stage long must not make it deaf: BlendSegServer
-// started in-process on 127.0.0.1:0 with the real pipeline and one worker,
-// driven by the reference client's connection library. A Segment job whose
-// options make one stage run for minutes (each case below) is stopped there,
-// by its deadline or by the client's cancel, and the worker must take the
-// next job within 100 ms.
+// Options and meshes that make a stage long must not make it deaf:
+// BlendSegServer started in-process on 127.0.0.1:0 with the real pipeline
+// and one worker, driven by the reference client's connection library. A
+// Segment job whose mesh and options make one stage run for minutes (each
+// case below) is stopped there, by its deadline or by the client's cancel,
+// and the worker must take the next job within 100 ms.
 //
 // The worker-free latency is observed as in stage_cancel_test: a probe call
 // (a Segment of a small cube), queued behind the job before the deadline or
@@ -11,11 +11,13 @@
 // The time from the deadline (or the TryCancel) to that event bounds the time
 // the job kept the worker from above.
 //
-// Before the curvature gathers polled the token themselves, the case
-// curvature.neighbourhood_radius = the whole part kept the worker for one
-// slice of ParallelFor (1/20 of the faces, each gathering the whole mesh):
-// seconds on this mesh, 79 s on boss_plate_250k with a 3 s deadline.
+// Before the curvature gathers polled the token themselves, a neighbourhood
+// of the whole part kept the worker for one slice of ParallelFor (1/20 of
+// the faces, each gathering the whole mesh): 79 s on boss_plate_250k with
+// curvature.neighbourhood_radius = 1e300 and a 3 s deadline, and seconds on
+// the fan below with the default radius.
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <functional>
 #include <future>
@@ -33,7 +35,6 @@
 #include "client.h"
 #include "server/server.h"
 #include "server/test_support.h"
-#include "shapes/shapes.h"
 #include "testing/status_matchers.h"
 
 namespace blendseg::server {
@@ -59,32 +60,36 @@ std::chrono::system_clock::time_point SystemTime(Clock::time_point t) {
          std::chrono::duration_cast<std::chrono::system_clock::duration>(t - Clock::now());
 }
 
-// A rounded box of about 70k faces (median edge about 0.5, diameter about
-// 70), generated so that the test needs no data files.
-v1::Mesh JobMesh() {
-  static const v1::Mesh* const mesh = [] {
-    RoundedBoxSpec spec;
-    spec.size = Eigen::Vector3d(50, 40, 30);
-    spec.radius = 6;
-    spec.edge_length = 0.5;
-    return new v1::Mesh(ToRawMesh(MakeRoundedBox(spec).mesh));
-  }();
-  return *mesh;
+// A disc of radius 50 triangulated as one fan of `n` slivers around its
+// centre, as CAD tessellators triangulate a planar face: the median edge is
+// a spoke, so at the default radius (2.5 median edges) every face's
+// neighbourhood is the whole fan (O(n^2) gathering: hours for 100k faces).
+v1::Mesh Fan(int n) {
+  Mesh mesh;
+  mesh.positions.emplace_back(0, 0, 0);
+  for (int i = 0; i < n; ++i) {
+    const double a = 2 * M_PI * i / n;
+    mesh.positions.emplace_back(50 * std::cos(a), 50 * std::sin(a), 0);
+  }
+  for (int i = 0; i < n; ++i) mesh.faces.push_back({0, 1 + i, 1 + (i + 1) % n});
+  return ToRawMesh(mesh);
 }
 
 struct OptionCase {
   const char* name;
-  v1::Stage stage;  // the stage the options make long
+  v1::Stage stage;  // the stage the mesh and options make long
+  std::function<v1::Mesh()> mesh;
   std::function<void(v1::SegmentOptions*)> set;
 };
 
 void PrintTo(const OptionCase& c, std::ostream* out) { *out << c.name; }
 
 const OptionCase kCases[] = {
-    // 200 median edges = 100 units: every face's neighbourhood is the whole
-    // part (O(#F^2) gathering, minutes).
-    {"CurvatureRadiusOfTheWholePart", v1::STAGE_CURVATURE,
-     [](v1::SegmentOptions* o) { o->mutable_curvature()->set_neighbourhood_radius(200); }},
+    {"FanOfSliversDefaultRadius", v1::STAGE_CURVATURE, [] { return Fan(100000); },
+     [](v1::SegmentOptions*) {}},
+    // The largest radius the server takes, on the same fan.
+    {"FanOfSliversLargestRadius", v1::STAGE_CURVATURE, [] { return Fan(100000); },
+     [](v1::SegmentOptions* o) { o->mutable_curvature()->set_neighbourhood_radius(10); }},
 };
 
 class OptionCancelTest : public ::testing::TestWithParam<OptionCase> {
@@ -152,7 +157,7 @@ class OptionCancelTest : public ::testing::TestWithParam<OptionCase> {
                  const std::function<void(grpc::ClientContext*)>& on_stage) {
     const OptionCase& c = GetParam();
     v1::SegmentRequest request;
-    *request.mutable_mesh() = JobMesh();
+    *request.mutable_mesh() = c.mesh();
     c.set(request.mutable_options());
     grpc::ClientContext context;
     context.set_deadline(SystemTime(deadline));
