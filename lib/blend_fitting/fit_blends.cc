@@ -169,6 +169,10 @@ bool WantsProfile(const RollingBallFit& fit, double threshold) {
   return (*hi - *lo) > threshold * fit.radius;
 }
 
+// Loops over a blend's vertices that measure distances to its chains poll
+// the token once per this many vertices.
+constexpr size_t kVerticesPerCheck = 1024;
+
 // A cylinder or torus blend under the AUTO start: the primitive's exact axis
 // or centre circle and radius, which a least-squares fit of the whole
 // surface gives more precisely than the eq. 10 polyline (on a blend whose
@@ -176,13 +180,16 @@ bool WantsProfile(const RollingBallFit& fit, double threshold) {
 // r fit the distances almost alike, and the polyline's smoothness term then
 // shrinks a circle for free: cone_shaft's r = 3 torus blend came out 3.08
 // after eq. 10 against 3.005 from the torus fit). Only the B-spline is
-// added, and the residual reported.
-void KeepPrimitiveTrajectory(const BlendSamples& s, BlendParams* blend) {
+// added, and the residual reported. Returns CANCELLED / DEADLINE_EXCEEDED
+// from context (a blend of most of the part has many vertices and nodes).
+absl::Status KeepPrimitiveTrajectory(const BlendSamples& s, const RunContext& context,
+                                     BlendParams* blend) {
   BallChain chain{blend->trajectory, blend->trajectory_closed};
   absl::StatusOr<BSplineCurve> spline = InterpolateCubicBSpline(chain.nodes, chain.closed);
   if (spline.ok()) blend->bspline = *std::move(spline);
   double sum_sq = 0, weight = 0;
   for (size_t k = 0; k < s.vertices.size(); ++k) {
+    if (k % kVerticesPerCheck == 0) BLENDSEG_RETURN_IF_ERROR(context.Check(Stage::kBlendFitting));
     const double residual = DistanceToChain(s.vertices[k], chain) - blend->radius;
     sum_sq += s.vertex_areas[k] * residual * residual;
     weight += s.vertex_areas[k];
@@ -191,6 +198,7 @@ void KeepPrimitiveTrajectory(const BlendSamples& s, BlendParams* blend) {
   blend->convergence.start = BlendStart::kPrimitive;
   blend->convergence.converged = true;
   blend->convergence.rms_residual = weight > 0 ? std::sqrt(sum_sq / weight) : 0;
+  return absl::OkStatus();
 }
 
 // The start chains of one blend.
@@ -250,8 +258,7 @@ absl::Status FitOneBlend(const Mesh& mesh, const std::vector<int32_t>& faces,
 
   BlendStart start = options.start;
   if (start == BlendStart::kAuto && has_primitive && blend->trajectory.size() >= 2) {
-    KeepPrimitiveTrajectory(s, blend);
-    return absl::OkStatus();
+    return KeepPrimitiveTrajectory(s, context, blend);
   }
   if (start == BlendStart::kAuto)
     start = has_primitive ? BlendStart::kPrimitive : BlendStart::kOffset;
@@ -276,6 +283,7 @@ absl::Status FitOneBlend(const Mesh& mesh, const std::vector<int32_t>& faces,
   std::vector<std::vector<Vector3d>> chain_samples(chains.size());
   std::vector<std::vector<double>> chain_weights(chains.size());
   for (size_t k = 0; k < s.vertices.size(); ++k) {
+    if (k % kVerticesPerCheck == 0) BLENDSEG_RETURN_IF_ERROR(context.Check(Stage::kBlendFitting));
     size_t best = 0;
     if (chains.size() > 1) {
       double best_d = std::numeric_limits<double>::infinity();

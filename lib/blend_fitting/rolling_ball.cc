@@ -120,13 +120,22 @@ Energy Evaluate(const std::vector<Vector3d>& samples, const std::vector<double>&
   return e;
 }
 
-void ProjectAll(const std::vector<Vector3d>& samples, const BallChain& chain, bool full,
-                std::vector<Projection>* projections) {
+// ProjectAll projects every sample on the chain: on every segment when
+// `full` (samples x nodes: a blend of most of the part takes hundreds of
+// milliseconds, so it polls the token every 1024 samples), else near the
+// segment of its last projection. Returns CANCELLED / DEADLINE_EXCEEDED from
+// context.
+absl::Status ProjectAll(const std::vector<Vector3d>& samples, const BallChain& chain, bool full,
+                        const RunContext& context, std::vector<Projection>* projections) {
   constexpr int kWindow = 3;
   for (size_t k = 0; k < samples.size(); ++k) {
+    if (full && k % 1024 == 1023) {
+      if (absl::Status s = context.Check(Stage::kBlendFitting); !s.ok()) return s;
+    }
     const int hint = full ? -1 : (*projections)[k].segment;
     (*projections)[k] = Project(samples[k], chain, hint, kWindow);
   }
+  return absl::OkStatus();
 }
 
 // The weighted mean sample distance (the paper's radius update).
@@ -382,7 +391,10 @@ absl::StatusOr<RollingBallFit> FitRollingBall(const std::vector<Vector3d>& sampl
   RollingBallFit fit;
   fit.chain = start;
   std::vector<Projection> projections(samples.size());
-  ProjectAll(samples, fit.chain, /*full=*/true, &projections);
+  if (absl::Status s = ProjectAll(samples, fit.chain, /*full=*/true, context, &projections);
+      !s.ok()) {
+    return s;
+  }
   double radius = MeanDistance(w, projections);
   std::vector<double> node_radius(m, radius);
   // The length scale of the IRLS floors and convergence: the chain's own
@@ -416,6 +428,9 @@ absl::StatusOr<RollingBallFit> FitRollingBall(const std::vector<Vector3d>& sampl
     double step_size = 1.0;
     bool accepted = false;
     for (int tries = 0; tries < 6; ++tries, step_size *= 0.5) {
+      // On a blend of most of the part the solve and each trial take tens
+      // of milliseconds: check between them, not only once an iteration.
+      if (absl::Status s = context.Check(Stage::kBlendFitting); !s.ok()) return s;
       BallChain trial = fit.chain;
       std::vector<double> trial_radius = node_radius;
       for (int i = 0; i < m; ++i) {
@@ -423,7 +438,7 @@ absl::StatusOr<RollingBallFit> FitRollingBall(const std::vector<Vector3d>& sampl
         trial_radius[i] = std::max(0.0, trial_radius[i] + step_size * radius_step[i]);
       }
       std::vector<Projection> trial_projections = projections;
-      ProjectAll(samples, trial, /*full=*/false, &trial_projections);
+      ProjectAll(samples, trial, /*full=*/false, context, &trial_projections).IgnoreError();
       const Energy trial_energy = Evaluate(samples, w, trial, trial_radius, trial_projections);
       if (trial_energy.total(options.beta2) <= energy.total(options.beta2) * (1 + 1e-12)) {
         fit.chain = std::move(trial);
@@ -451,7 +466,10 @@ absl::StatusOr<RollingBallFit> FitRollingBall(const std::vector<Vector3d>& sampl
   }
 
   FitEnds(samples, &fit.chain);
-  ProjectAll(samples, fit.chain, /*full=*/true, &projections);
+  if (absl::Status s = ProjectAll(samples, fit.chain, /*full=*/true, context, &projections);
+      !s.ok()) {
+    return s;
+  }
   if (!options.variable_radius) {
     radius = MeanDistance(w, projections);
     node_radius.assign(m, radius);

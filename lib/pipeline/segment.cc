@@ -213,13 +213,17 @@ absl::StatusOr<PaperPatches> MakePaperPatches(const Mesh& mesh, const FaceGraph&
       continue;
     }
     const FitSample sample = SampleFaceVertices(mesh, faces[p]);
+    // One instance may be most of the part: its fits poll the token too (a
+    // cancelled fit fails, and the next patch's check returns).
+    FitOptions fit_options;
+    fit_options.cancel = context.cancel;
     std::optional<PrimitiveFit> best;
     for (PrimitiveType type : {PrimitiveType::kPlane, PrimitiveType::kSphere,
                                PrimitiveType::kCylinder, PrimitiveType::kCone,
                                PrimitiveType::kTorus}) {
       const std::optional<PrimitiveType> wanted = TypeOfLabel(label);
       if (wanted && *wanted != type) continue;
-      absl::StatusOr<PrimitiveFit> fit = FitPrimitive(sample, type);
+      absl::StatusOr<PrimitiveFit> fit = FitPrimitive(sample, type, fit_options);
       if (fit.ok() && (!best || fit->rms < best->rms)) best = *std::move(fit);
     }
     if (!best) {
@@ -232,6 +236,8 @@ absl::StatusOr<PaperPatches> MakePaperPatches(const Mesh& mesh, const FaceGraph&
     patch.params = std::visit([](const auto& params) -> PrimitiveParams { return params; },
                               best->params);
   }
+  // A fit cut short by the token must not pass for a result.
+  if (absl::Status s = context.Check(Stage::kFitting); !s.ok()) return s;
   fitting_timer.Finish();
   return out;
 }

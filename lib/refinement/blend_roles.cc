@@ -170,6 +170,10 @@ absl::StatusOr<std::vector<Patch>> ClassifyPatches(const Mesh& mesh, const FaceG
   // Boundaries between regions, with their tangent part.
   std::vector<std::map<int32_t, Boundary>> boundaries(count);
   for (size_t a = 0; a < graph.arcs.size(); ++a) {
+    // A large mesh's arcs take tens of milliseconds: poll as the loop goes.
+    if (a % 16384 == 16383) {
+      if (absl::Status s = context.Check(Stage::kFitting); !s.ok()) return s;
+    }
     const FaceGraph::Arc& arc = graph.arcs[a];
     const int32_t r = regions.face_region[arc.f], s = regions.face_region[arc.g];
     if (r == s) continue;
@@ -198,6 +202,8 @@ absl::StatusOr<std::vector<Patch>> ClassifyPatches(const Mesh& mesh, const FaceG
   const double spacing = ComputeEdgeLengthStats(mesh).mean;
   std::vector<Patch> patches(count);
   for (int32_t r = 0; r < count; ++r) {
+    // A region's work is proportional to its faces; one may be the part.
+    if (absl::Status s = context.Check(Stage::kFitting); !s.ok()) return s;
     const FittedRegion& region = regions.regions[r];
     Patch& patch = patches[r];
     patch.id = r;
