@@ -7,6 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "mesh/draco_codec.h"
 #include "mesh/mesh_io.h"
+#include "mesh/part_scale.h"
 #include "segmentation_ply.h"
 #include "trajectories_ply.h"
 
@@ -53,6 +54,36 @@ absl::Status WriteSegmentationFiles(const std::string& out_dir, const Mesh& mesh
   return WriteTrajectoriesPly(result->trajectories_path, reply.patches);
 }
 
+namespace {
+
+// ForQuantisation is what Draco is given when positions are quantised: its
+// grid spans every position it sees, so a vertex no face uses, or a far
+// outlier (mesh/part_scale.h), would leave the part a handful of grid steps
+// (one unused vertex at 1e20 made every face zero area). Unreferenced
+// vertices are left out (faces keep their order and corners), and a mesh
+// with far outliers is sent lossless (*bits = 0).
+Mesh ForQuantisation(const Mesh& mesh, int* bits) {
+  std::vector<int32_t> new_index(mesh.positions.size(), -1);
+  for (const Triangle& t : mesh.faces) {
+    for (int32_t v : t) new_index[v] = 0;
+  }
+  const std::vector<bool> part = PartVertices(mesh);
+  Mesh out;
+  for (size_t v = 0; v < new_index.size(); ++v) {
+    if (new_index[v] < 0) continue;
+    if (!part[v]) *bits = 0;
+    new_index[v] = static_cast<int32_t>(out.positions.size());
+    out.positions.push_back(mesh.positions[v]);
+  }
+  out.faces.reserve(mesh.faces.size());
+  for (const Triangle& t : mesh.faces) {
+    out.faces.push_back({new_index[t[0]], new_index[t[1]], new_index[t[2]]});
+  }
+  return out;
+}
+
+}  // namespace
+
 double MillisecondsSince(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
       .count();
@@ -77,7 +108,11 @@ absl::StatusOr<EncodedInput> ReadAndEncode(const std::string& path, int quantiza
   DracoEncodeOptions encode_options;
   encode_options.preserve_order = true;  // sequential: face i stays face i
   encode_options.position_quantization_bits = quantization_bits;
-  absl::StatusOr<std::string> draco = EncodeDraco(input.mesh, encode_options);
+  absl::StatusOr<std::string> draco =
+      quantization_bits == 0
+          ? EncodeDraco(input.mesh, encode_options)
+          : EncodeDraco(ForQuantisation(input.mesh, &encode_options.position_quantization_bits),
+                        encode_options);
   if (!draco.ok()) return WithPath(draco.status(), path);
   input.draco = *std::move(draco);
   input.encode_ms = MillisecondsSince(start);

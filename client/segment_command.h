@@ -28,7 +28,9 @@ struct EncodedInput {
 // extension) and encodes it with EncodeDraco using sequential encoding
 // (preserve_order = true), which keeps face i of the file as face i of what
 // the server decodes, and `quantization_bits` bits of position quantisation
-// (0 = lossless float positions; 1..30).
+// (0 = lossless float positions; 1..30). With quantisation, vertices no face
+// uses are not sent, and a mesh with far outliers (mesh/part_scale.h) is
+// sent lossless: the grid spans every position sent.
 // Errors: NOT_FOUND when the file cannot be opened, UNIMPLEMENTED for an
 // unknown extension, INVALID_ARGUMENT for a malformed file, a mesh without
 // faces or quantization_bits out of range (all with the path in the

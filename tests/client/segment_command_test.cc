@@ -21,6 +21,7 @@
 #include "cli.h"
 #include "client/json_value.h"
 #include "client/test_meshes.h"
+#include "mesh/draco_codec.h"
 #include "mesh/mesh_io.h"
 #include "option_path.h"
 #include "segmentation_ply.h"
@@ -414,6 +415,49 @@ TEST(ReadAndEncodeTest, RejectsBadQuantizationAndGarbageDraco) {
   }
   EXPECT_THAT(ReadAndEncode(path, 16), StatusIs(absl::StatusCode::kInvalidArgument, HasSubstr(path)));
   std::filesystem::remove(path);
+}
+
+// Draco's quantisation grid spans every position it is given: an unused
+// vertex at 1e20 made the 20-bit grid step 1e14 (every face of the part
+// collapsed), one at 1e6 made it about 1 on a 100-unit part (61 patches
+// instead of 26). Unused vertices are not sent; a far outlier a face uses
+// makes the client send lossless.
+TEST(ReadAndEncodeTest, FarVerticesDoNotCoarsenTheQuantisation) {
+  RoundedBoxSpec spec;
+  spec.size = Eigen::Vector3d(100, 60, 40);
+  spec.radius = 6;
+  spec.edge_length = 8;
+  const Mesh box = MakeRoundedBox(spec).mesh;
+  for (const bool referenced : {false, true}) {
+    SCOPED_TRACE(referenced ? "a face to a far vertex" : "an unused far vertex");
+    Mesh mesh = box;
+    mesh.positions.emplace_back(1e20, 1e20, 1e20);
+    if (referenced) {
+      mesh.positions.emplace_back(1, 2, 3);
+      const int32_t n = static_cast<int32_t>(mesh.positions.size());
+      mesh.faces.push_back({0, n - 1, n - 2});
+    }
+    const std::string path = (std::filesystem::temp_directory_path() /
+                              absl::StrCat("blendseg_far_", getpid(), ".ply"))
+                                 .string();
+    ASSERT_THAT(WriteMeshFile(path, mesh), IsOk());
+    absl::StatusOr<EncodedInput> input = ReadAndEncode(path, 20);
+    std::filesystem::remove(path);
+    ASSERT_THAT(input, IsOk());
+    absl::StatusOr<Mesh> sent = DecodeDraco(input->draco);
+    ASSERT_THAT(sent, IsOk());
+    ASSERT_EQ(sent->faces.size(), mesh.faces.size());
+    // Face i's corners are where they were (the PLY holds floats), to
+    // within the 20-bit grid of the part.
+    double worst = 0;
+    for (size_t f = 0; f < box.faces.size(); ++f) {
+      for (int k = 0; k < 3; ++k) {
+        const Eigen::Vector3d& was = input->mesh.positions[mesh.faces[f][k]];
+        worst = std::max(worst, (sent->positions[sent->faces[f][k]] - was).norm());
+      }
+    }
+    EXPECT_LE(worst, 1e-3);
+  }
 }
 
 }  // namespace
