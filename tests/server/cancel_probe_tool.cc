@@ -4,17 +4,20 @@
 // deadline passes that many milliseconds after the start, and prints where
 // the deadline passed (the stage reported last), when the run returned and
 // the overshoot (return - deadline). `auto` first measures the stages, then
-// places one deadline in the middle of each. Not a test: stage_cancel_test and
+// places one deadline in the middle of each; `stage:` cancels the run
+// DELAY_MS after the stage NAME (as StageName spells it) started. Not a test: stage_cancel_test and
 // option_cancel_test check the bound over loopback; this finds the loops
 // that miss it.
 //
-// Usage: cancel_probe_tool MESH_FILE (DEADLINE_MS[,DEADLINE_MS...] | auto[:CAP_MS])
+// Usage: cancel_probe_tool MESH_FILE (DEADLINE_MS[,DEADLINE_MS...] | auto[:CAP_MS] |
+//                                     stage:NAME:DELAY_MS[,DELAY_MS...])
 //                          [NAME=VALUE ...]  (SegmentOptions paths, as
 //                          `blendseg segment --option`)
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "absl/strings/str_split.h"
@@ -87,6 +90,44 @@ int main(int argc, char** argv) {
     }
     return spans;
   };
+  if (std::string(argv[2]).rfind("stage:", 0) == 0) {
+    // stage:NAME:DELAY_MS[,DELAY_MS...]: cancel DELAY_MS after NAME's first
+    // progress event (from another thread, as the server's OnCancel does).
+    const std::vector<std::string> parts = absl::StrSplit(argv[2], ':');
+    if (parts.size() != 3) return 2;
+    for (const std::string& text : std::vector<std::string>(absl::StrSplit(parts[2], ','))) {
+      const double delay_ms = std::atof(text.c_str());
+      blendseg::CancelToken token;
+      std::thread canceller;
+      Clock::time_point cancel_at = Clock::time_point::max();
+      std::string where = "-";
+      blendseg::RunContext context;
+      context.cancel = &token;
+      context.progress = [&](blendseg::Stage stage, double fraction, std::string_view) {
+        if (Clock::now() < cancel_at && cancel_at != Clock::time_point::max()) {
+          where = std::string(blendseg::StageName(stage)) + "@" + std::to_string(fraction).substr(0, 4);
+        }
+        if (canceller.joinable() || blendseg::StageName(stage) != parts[1]) return;
+        cancel_at = Clock::now() + std::chrono::duration_cast<Clock::duration>(Ms(delay_ms));
+        where = std::string(blendseg::StageName(stage)) + "@" + std::to_string(fraction).substr(0, 4);
+        canceller = std::thread([&token, at = cancel_at] {
+          std::this_thread::sleep_until(at);
+          token.Cancel();
+        });
+      };
+      const Clock::time_point start = Clock::now();
+      absl::StatusOr<blendseg::SegmentResult> result = blendseg::RunSegmentation(
+          *mesh, *options, blendseg::SegmentOutputs{}, blendseg::MeshLimits{}, context);
+      const Clock::time_point end = Clock::now();
+      if (canceller.joinable()) canceller.join();
+      std::printf("cancel %s+%.0f ms  in %-28s  returned %9.1f ms  overshoot %8.1f ms  %s\n",
+                  parts[1].c_str(), delay_ms, where.c_str(), Ms(end - start).count(),
+                  cancel_at == Clock::time_point::max() ? 0.0 : Ms(end - cancel_at).count(),
+                  result.ok() ? "OK" : result.status().ToString().substr(0, 70).c_str());
+      std::fflush(stdout);
+    }
+    return 0;
+  }
   if (std::string(argv[2]).rfind("auto", 0) == 0) {
     // auto[:CAP_MS]: one run (cut at CAP_MS, default 60 s) measures every
     // stage; then one run per stage of 20 ms or more with its deadline in
