@@ -866,6 +866,8 @@ grpc::ServerUnaryReactor* BlendSegServiceImpl::GetServerInfo(
   limits->set_workers(static_cast<uint32_t>(pool_->workers()));
   limits->set_max_queue(static_cast<uint32_t>(pool_->max_queue()));
   limits->set_max_job_seconds(config_.max_job_seconds);
+  limits->set_max_vertices(max_vertices_);
+  limits->set_max_memory_bytes(memory_->budget());
   *response->mutable_default_options() = OptionsToProto(SegmentOptions{});
   for (Stage stage : kStages) response->add_stages(StageToProto(stage));
   RecordFinished(NextRequestId(), "GetServerInfo", context->peer(), absl::OkStatus(), 0,

@@ -322,6 +322,9 @@ TEST_F(MaxJobTimeTest, GetServerInfoReportsTheLimit) {
   absl::StatusOr<v1::GetServerInfoResponse> info = client_->GetServerInfo();
   ASSERT_THAT(info, IsOk());
   EXPECT_EQ(info->limits().max_job_seconds(), 1);
+  // The other limits a client may plan with: the vertex limit defaults to 3x
+  // the face limit.
+  EXPECT_EQ(info->limits().max_vertices(), 3 * info->limits().max_faces());
 }
 
 TEST(MaxJobTimeConfigTest, ANonPositiveLimitIsRefused) {
