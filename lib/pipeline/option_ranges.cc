@@ -38,8 +38,10 @@ constexpr OptionRange kSegmentRanges[] = {
     // bent; larger values change nothing.
     AboveTo("initial_labelling.curvature_length", 0, 1),
     // Widths and weights on curvatures normalised to [0, 1]: beyond these
-    // bounds the terms are flat or dominate completely.
-    AboveTo("initial_labelling.sigma1", 0, 10),
+    // bounds the terms are flat or dominate completely. A width's floor keeps
+    // the unary costs k^2 / 2 sigma^2 finite (<= 5000); a denormal one made
+    // them infinite and the labelling refuse its own problem.
+    Closed("initial_labelling.sigma1", 0.01, 10),
     Closed("initial_labelling.beta1", 0, 100),
     Closed("initial_labelling.xi", 0, 100),
     // 1 = a superfacet per face; 1e6 = one per stage-1 region on any mesh
@@ -52,7 +54,7 @@ constexpr OptionRange kSegmentRanges[] = {
     // Each Lloyd iteration is a pass over the mesh.
     Integer("superfacets.max_iterations", 0, 200),
     FromBelow("superfacets.converged_fraction", 0, 1),
-    AboveTo("superfacet_labelling.sigma", 0, 10),
+    Closed("superfacet_labelling.sigma", 0.01, 10),
     Closed("superfacet_labelling.beta", 0, 100),
     Closed("superfacet_labelling.xi", 0, 100),
     // The variance of values in [0, 1] is at most 0.25.

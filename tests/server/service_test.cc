@@ -591,7 +591,7 @@ std::vector<BadInput> BadInputs(uint64_t max_faces) {
 
   v1::SegmentRequest bad_option = RawRequest(GoodMesh());
   bad_option.mutable_options()->mutable_initial_labelling()->set_sigma1(-1);
-  add("option out of range", bad_option, "initial_labelling.sigma1 must be a finite number in (0, 10], got -1");
+  add("option out of range", bad_option, "initial_labelling.sigma1 must be a finite number in [0.01, 10], got -1");
   return cases;
 }
 
