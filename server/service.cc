@@ -730,8 +730,15 @@ absl::Status StreamJobs::Edit(BlendSegServiceImpl* service, const v1::EditReques
     }
   }
 
+  // The edit stage asks for the memory of the mesh it is about to make (a
+  // fine edge_length_factor can multiply the zone's faces) before it makes
+  // it.
+  RunContext edit_context = context;
+  edit_context.reserve_faces = [service, call, vertices = mesh.num_vertices()](uint64_t faces) {
+    return GrowReservation(service, call, JobSize{faces, vertices, JobKind::kEdit});
+  };
   absl::StatusOr<EditResult> edit =
-      EditBlends(mesh, input.face_patch, input.patches, spec, edit_options, context);
+      EditBlends(mesh, input.face_patch, input.patches, spec, edit_options, edit_context);
   if (!edit.ok()) return edit.status();
   timings.insert(timings.end(), edit->timings.begin(), edit->timings.end());
   RecordTimings(call, timings);

@@ -4,6 +4,7 @@
 #define BLENDSEG_COMMON_STAGE_H_
 
 #include <chrono>
+#include <cstdint>
 #include <functional>
 #include <string>
 #include <string_view>
@@ -48,6 +49,15 @@ struct StageTiming {
 struct RunContext {
   const CancelToken* cancel = nullptr;
   ProgressCallback progress;
+  // A stage that learns it is about to build a mesh of about `faces` faces
+  // (the edit stage, once it knows its zone and target edge length) asks
+  // for that memory first; an error (RESOURCE_EXHAUSTED) is the stage's to
+  // return. Empty: nothing to ask (no budget).
+  std::function<absl::Status(uint64_t faces)> reserve_faces;
+
+  absl::Status ReserveFaces(uint64_t faces) const {
+    return reserve_faces ? reserve_faces(faces) : absl::OkStatus();
+  }
 
   void Report(Stage stage, double fraction, std::string_view message = {}) const {
     if (progress) progress(stage, fraction, message);

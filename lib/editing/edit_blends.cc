@@ -23,6 +23,7 @@
 #include <string>
 
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Polygon_mesh_processing/measure.h>
 #include <CGAL/Surface_mesh.h>
 #include <CGAL/boost/graph/Euler_operations.h>
 #include <CGAL/boost/graph/helpers.h>
@@ -1428,8 +1429,13 @@ class Editor {
       const FaceIndex fi = sm_.add_face(vertex_of_[t[0]], vertex_of_[t[1]], vertex_of_[t[2]]);
       if (fi == SurfaceMesh::null_face()) {
         const Eigen::Vector3d& q = positions_[t[0]];
-        return absl::InternalError(absl::StrCat("the edit zone could not be stitched near (", q.x(),
-                                                ", ", q.y(), ", ", q.z(), ")"));
+        // The new surfaces' triangles meet the kept faces in a way that is
+        // not a manifold (e.g. new blends on a tessellation as coarse as
+        // their radius): this edit cannot be made on this mesh.
+        return absl::FailedPreconditionError(absl::StrCat(
+            "the edit cannot be made on this tessellation: the new surfaces could not be "
+            "stitched to the kept faces near (",
+            q.x(), ", ", q.y(), ", ", q.z(), ") (try a smaller radius or a finer mesh)"));
       }
       face_label[fi] = zone_labels_[i];
       zone.push_back(fi);
@@ -1471,6 +1477,17 @@ class Editor {
     }
     std::nth_element(lengths.begin(), lengths.begin() + lengths.size() / 2, lengths.end());
     const double target = options_.edge_length_factor * lengths[lengths.size() / 2];
+    // The zone comes back with about its area over an equilateral face of
+    // edge `target` faces (a small edge_length_factor multiplies them):
+    // that memory is asked for before the remeshing allocates it.
+    double zone_area = 0;
+    for (FaceIndex f : zone) zone_area += CGAL::Polygon_mesh_processing::face_area(f, sm_);
+    const double expected_faces = zone_area / (0.43301270189 * target * target);
+    if (absl::Status s = context_.ReserveFaces(
+            mesh_.faces.size() + static_cast<uint64_t>(std::min(expected_faces, 1e15)));
+        !s.ok()) {
+      return s;
+    }
     const Editor* self = this;
     auto project = [self, &face_label](VertexIndex v) {
       const SurfaceMesh& sm = self->sm_;

@@ -118,14 +118,6 @@ std::vector<HostileCase> SegmentRangeCases() {
       [] { return RawRequest(BlendBox()); },
       [](v1::SegmentRequest* r) -> google::protobuf::Message* { return r->mutable_options(); },
       {Code::kOk});
-  for (HostileCase& c : cases) {
-    // Seen on 8d84dfd's pipeline with h/validation's table (sigma1 in (0, 10]).
-    if (c.name == "initial_labelling_sigma1_Min_Inside") {
-      c = Pending(std::move(c), Fix::kUnassigned,
-                  "sigma1 = 4.9e-324, inside the table's open minimum, overflows the Potts "
-                  "costs: INVALID_ARGUMENT \"unary cost 42 is negative or not finite\"");
-    }
-  }
   return cases;
 }
 
@@ -136,15 +128,6 @@ std::vector<HostileCase> EditRangeCases() {
       [](v1::EditRequest* r) -> google::protobuf::Message* { return r->mutable_edit_options(); },
       // An edit at an accepted setting may still be one that cannot be made.
       {Code::kOk, Code::kFailedPrecondition});
-  for (HostileCase& c : cases) {
-    // Seen at 42a2dd1 with a 1 GiB budget: the edit's reservation does not
-    // grow with the zone's 100-fold face count at factor 0.1.
-    if (c.name == "edit_options_edge_length_factor_Min_Inside") {
-      c = Pending(std::move(c), Fix::kUnassigned,
-                  "RESOURCE_EXHAUSTED \"job passed its memory reservation of 43.0 MiB in stage "
-                  "edit\" at edge_length_factor 0.1 on a 3,296-face box");
-    }
-  }
   return cases;
 }
 

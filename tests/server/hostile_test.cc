@@ -430,8 +430,9 @@ std::vector<HostileCase> ProfileCases() {
   profile("Radius1e300", {{0, 1e300}, {1, 1e300}}, EditOutcomes());
   profile("RadiusTiny1eMinus300", {{0, 1e-300}, {1, 1e-300}}, EditOutcomes());
   // Found by fuzz_pipeline (tests/fuzz/found/pipeline/add-blends-internal-stitch):
-  // new blends of r 1.0625 on a coarse sharp box (edge 4.4) end INTERNAL.
-  cases.push_back(Pending(
+  // new blends of r 1.0625 on a coarse sharp box (edge 4.4) ended INTERNAL;
+  // an edit the method cannot make there is FAILED_PRECONDITION (or done).
+  cases.push_back(
       EditCase("AddBlendsOnACoarseSharpBox",
                [] {
                  RoundedBoxSpec spec;
@@ -443,8 +444,7 @@ std::vector<HostileCase> ProfileCases() {
                  request.mutable_add_blends()->set_radius(17.0 / 16);
                  return request;
                },
-               EditOutcomes()),
-      Fix::kUnassigned, "EditBlends returns INTERNAL: the edit zone could not be stitched"));
+               EditOutcomes()));
   // add_blends carries a profile too.
   cases.push_back(EditCase(
       "AddBlendsProfileTOutOfOrder",

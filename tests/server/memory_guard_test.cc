@@ -516,9 +516,9 @@ TEST_F(MemoryGuardServerTest, RunawayBracketSharpenEditFailsInBoundedTime) {
                                       HasSubstr("in stage edit"))));
   }
   EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(30));
-  EXPECT_LE(sampler.Stop(),
-            EstimateJobBytes(JobSize{bracket->num_faces(), bracket->num_vertices(),
-                                     JobKind::kEdit}));
+  // The edit stage may grow its reservation for the zone it is about to
+  // remesh (RunContext::reserve_faces), never past the budget.
+  EXPECT_LE(sampler.Stop(), uint64_t{1} << 30);
   EXPECT_THAT(client_->CheckHealth(), IsOk());
   EXPECT_TRUE(PollUntil([this] { return Reserved() == 0; }));
   EXPECT_THAT(client_->Segment(RawCube()), IsOk());

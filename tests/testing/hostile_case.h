@@ -65,7 +65,7 @@ inline constexpr bool kLanded[] = {
     /*kNone=*/true,
     /*kValidation=*/true,
     /*kMemory=*/true,
-    /*kTime=*/false,
+    /*kTime=*/true,
     /*kUnassigned=*/false,
 };
 
