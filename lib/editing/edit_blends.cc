@@ -501,18 +501,28 @@ class Editor {
     std::vector<SweepLocation> locs;
     const std::vector<size_t> near = NearSweeps(p, &locs);
     if (sharpen()) {
-      // The support bounding the material: largest signed distance for a
-      // convex edge, smallest for a concave one.
+      // Per near sweep the support bounding the material (largest signed
+      // distance for a convex edge, smallest for a concave one), then the
+      // one of those p is nearest. Across sweeps the rule alone picks, for
+      // a point on one edge, a support of a concave edge on the other side
+      // of a thin wall (bracket_cad: a crease of two parallel planes,
+      // millions of units away, that the remeshing split without bound).
       int32_t best = -1;
-      double best_value = 0;
+      double best_d = std::numeric_limits<double>::infinity();
       for (size_t i : near) {
         const BallSweep& s = new_sweeps_[i];
+        const SupportSurface* chosen = nullptr;
+        double chosen_value = 0;
         for (const SupportSurface* support : s.support) {
           const double v = (s.convex ? 1 : -1) * support->SignedDistance(p);
-          if (best < 0 || v > best_value) {
-            best = support->patch_id;
-            best_value = v;
+          if (chosen == nullptr || v > chosen_value) {
+            chosen = support;
+            chosen_value = v;
           }
+        }
+        if (std::abs(chosen_value) < best_d) {
+          best = chosen->patch_id;
+          best_d = std::abs(chosen_value);
         }
       }
       return best;

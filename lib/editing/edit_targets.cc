@@ -218,7 +218,12 @@ class SceneBuilder {
         if (p == t->patch_id || p == t->support[0]->patch_id || p == t->support[1]->patch_id) {
           continue;
         }
-        const PolylinePoint near = NearestOnPolyline(t->old_nodes, false, FaceCentroid(mesh, f));
+        // The shared edge, not the face centroid: a blend tessellated as
+        // one strip of slivers across has every centroid a third of the
+        // way along, none near either end.
+        const Eigen::Vector3d edge_mid =
+            0.5 * (mesh.positions[mesh.faces[f][k]] + mesh.positions[mesh.faces[f][(k + 1) % 3]]);
+        const PolylinePoint near = NearestOnPolyline(t->old_nodes, false, edge_mid);
         const double along = s[near.segment] + near.fraction * (s[near.segment + 1] - s[near.segment]);
         if (along <= reach) votes[0][p] += 1;
         if (length - along <= reach) votes[1][p] += 1;

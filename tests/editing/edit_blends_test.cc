@@ -136,6 +136,39 @@ TEST(EditBlendsTest, SharpenGivesTheSharpBox) {
   }
 }
 
+// bracket_cad, a raw CAD tessellation of a bent sheet: each blend is one
+// strip of slivers across, and the r = 3 outer and r = 8 inner fillets lie
+// a wall apart. Its ends were taken for free (no face centroid near
+// either end) and the sharpen labels took the inner edge's supports for
+// points of the outer one, putting a crease of two parallel planes
+// millions of units away: the remeshing grew to 24 GB. Now the edit is
+// made, in milliseconds, within the box of the sharp part.
+TEST(EditBlendsTest, SharpenOnARawCadBracketStaysOnThePart) {
+  absl::StatusOr<Mesh> bracket =
+      ReadMeshFile(std::string(BLENDSEG_SHARED_DIR) + "/data/gt/bracket_cad.ply");
+  ASSERT_TRUE(bracket.ok()) << bracket.status();
+  EditSpec edit;
+  edit.operation = EditOperation::kSharpen;
+  absl::StatusOr<EditRunResult> run = EditBox(*bracket, edit);
+  ASSERT_TRUE(run.ok()) << run.status();
+  EXPECT_EQ(run->edit.blends.size(), 4u);
+  // Every vertex in the box of the sharp ground truth (within 0.1 mm).
+  absl::StatusOr<Mesh> sharp =
+      ReadMeshFile(std::string(BLENDSEG_SHARED_DIR) + "/data/gt/bracket_cad_edit_sharp.ply");
+  ASSERT_TRUE(sharp.ok()) << sharp.status();
+  const BoundingBox box = ComputeBoundingBox(*sharp);
+  for (const Eigen::Vector3d& p : run->edit.mesh.positions) {
+    EXPECT_TRUE((p.array() >= box.min.array() - 0.1).all() &&
+                (p.array() <= box.max.array() + 0.1).all())
+        << p.transpose();
+  }
+  EXPECT_LT(run->edit.mesh.faces.size(), bracket->faces.size());
+  EXPECT_TRUE(ClosedManifold(run->edit.mesh));
+  for (const Patch& p : run->edited_segmentation.patches) {
+    EXPECT_NE(p.patch_class, PatchClass::kBlend) << "patch " << p.id;
+  }
+}
+
 TEST(EditBlendsTest, AddBlendsRoundsTheSharpBox) {
   const RoundedBoxSpec spec = BoxSpec(0.0);
   const LabelledMesh box = MakeRoundedBox(spec);
