@@ -495,7 +495,10 @@ TEST_F(MemoryGuardServerTest, JobPastItsReservationFailsAloneNamingTheStage) {
 }
 
 // bracket_cad --sharpen grew to 24 GB in the edit stage until the kernel
-// killed the server. Under a budget it now costs its own call only.
+// killed the server (a crease of parallel planes placed zone vertices 5e6
+// units away). The edit is made now (EditBlendsTest.SharpenOnARawCadBracket
+// StaysOnThePart); whatever becomes of it, it must cost its own call only:
+// done, refused, or stopped at its reservation, in bounded time and memory.
 TEST_F(MemoryGuardServerTest, RunawayBracketSharpenEditFailsInBoundedTime) {
   absl::StatusOr<Mesh> bracket =
       ReadMeshFile(std::string(BLENDSEG_SHARED_DIR) + "/data/gt/bracket_cad.ply");
@@ -507,9 +510,6 @@ TEST_F(MemoryGuardServerTest, RunawayBracketSharpenEditFailsInBoundedTime) {
   MaxSampler sampler;
   const auto start = std::chrono::steady_clock::now();
   const absl::StatusOr<client::EditReply> reply = client_->Edit(request);
-  // While the runaway itself is there (its own finding), the edit passes
-  // its reservation; once it is fixed, the edit may end otherwise, but
-  // never by running the server out of memory.
   if (!reply.ok() && reply.status().code() != absl::StatusCode::kFailedPrecondition) {
     EXPECT_THAT(reply, StatusIs(absl::StatusCode::kResourceExhausted,
                                 AllOf(HasSubstr("job passed its memory reservation of "),
