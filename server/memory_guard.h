@@ -121,7 +121,7 @@ std::optional<uint64_t> CgroupMemoryLimit(
 
 // PhysicalMemory reads MemTotal from `meminfo` (/proc/meminfo's format,
 // "MemTotal:  16314676 kB"); nullopt when it cannot be read. Tests pass a
-// fake file.
+// file of their own.
 std::optional<uint64_t> PhysicalMemory(const std::string& meminfo = "/proc/meminfo");
 
 // DefaultMemoryBudget is what blendseg-server uses without --max-memory:

@@ -107,6 +107,15 @@ void LogRequest(uint64_t id, const char* rpc, const std::string& peer,
   }
 }
 
+// MeshLimitsOf gives the mesh limits of `config`: its face limit, and its
+// vertex limit or, unset, three times the face limit.
+MeshLimits MeshLimitsOf(const ServerConfig& config) {
+  MeshLimits limits;
+  limits.max_faces = config.max_faces;
+  limits.max_vertices = config.max_vertices > 0 ? config.max_vertices : 3 * config.max_faces;
+  return limits;
+}
+
 }  // namespace
 
 const char* ServerVersion() { return BLENDSEG_VERSION; }
@@ -274,9 +283,7 @@ StreamReactor<Response>::StreamReactor(BlendSegServiceImpl* service,
                                                     status.message()));
   };
 
-  MeshLimits limits;
-  limits.max_faces = service->config_.max_faces;
-  limits.max_vertices = service->max_vertices_;
+  const MeshLimits& limits = service->mesh_limits_;
   absl::StatusOr<JobBody> body = absl::UnknownError("unset");
   // The token first: an unauthenticated caller learns nothing else.
   absl::Status status = service->Authorize(*context);
@@ -678,9 +685,7 @@ absl::Status StreamJobs::Segment(BlendSegServiceImpl* service, const v1::Segment
                                  const std::shared_ptr<SegmentCall>& call) {
   const RunContext context = JobContext(call, Clock::now());
   std::vector<StageTiming> timings;
-  MeshLimits limits;
-  limits.max_faces = service->config_.max_faces;
-  limits.max_vertices = service->max_vertices_;
+  const MeshLimits& limits = service->mesh_limits_;
   BLENDSEG_ASSIGN_OR_RETURN(Mesh mesh,
                             DecodeMesh(service, request.mesh(), limits, context, call, &timings));
 
@@ -706,9 +711,7 @@ absl::Status StreamJobs::Edit(BlendSegServiceImpl* service, const v1::EditReques
                               const std::shared_ptr<EditCall>& call) {
   const RunContext context = JobContext(call, Clock::now());
   std::vector<StageTiming> timings;
-  MeshLimits limits;
-  limits.max_faces = service->config_.max_faces;
-  limits.max_vertices = service->max_vertices_;
+  const MeshLimits& limits = service->mesh_limits_;
   BLENDSEG_ASSIGN_OR_RETURN(Mesh mesh,
                             DecodeMesh(service, request.mesh(), limits, context, call, &timings));
 
@@ -803,7 +806,7 @@ BlendSegServiceImpl::BlendSegServiceImpl(const ServerConfig& config, JobPool* po
       metrics_(metrics),
       memory_(memory),
       write_watchdog_(config.max_write_stall),
-      max_vertices_(config.max_vertices > 0 ? config.max_vertices : 3 * config.max_faces),
+      mesh_limits_(MeshLimitsOf(config)),
       max_part_bytes_(static_cast<size_t>(
           std::min<int64_t>(static_cast<int64_t>(kDefaultMaxPartBytes),
                             config.max_message_bytes - kResponseEnvelopeBytes))) {}
@@ -873,7 +876,7 @@ grpc::ServerUnaryReactor* BlendSegServiceImpl::GetServerInfo(
   limits->set_workers(static_cast<uint32_t>(pool_->workers()));
   limits->set_max_queue(static_cast<uint32_t>(pool_->max_queue()));
   limits->set_max_job_seconds(config_.max_job_seconds);
-  limits->set_max_vertices(max_vertices_);
+  limits->set_max_vertices(mesh_limits_.max_vertices);
   limits->set_max_memory_bytes(memory_->budget());
   *response->mutable_default_options() = OptionsToProto(SegmentOptions{});
   for (Stage stage : kStages) response->add_stages(StageToProto(stage));

@@ -104,7 +104,7 @@ class BlendSegServiceImpl final : public v1::BlendSegService::CallbackService {
   MemoryGuard* const memory_;
   // Cancels the calls whose write waits longer than config.max_write_stall.
   WriteWatchdog write_watchdog_;
-  const uint64_t max_vertices_;  // config.max_vertices, or its default
+  const MeshLimits mesh_limits_;  // config's face and vertex limits
   const size_t max_part_bytes_;
   std::atomic<bool> accepting_{true};
   std::atomic<uint64_t> next_request_id_{1};

@@ -296,6 +296,12 @@ class MemoryGuardServerTest : public ::testing::Test {
     config.max_queue = max_queue;
     config.max_memory_bytes = budget;
     config.shutdown_grace = std::chrono::milliseconds(2000);
+    ASSERT_NO_FATAL_FAILURE(StartWithConfig(config));
+  }
+
+  // StartWithConfig starts a server with `config` and the holding runner,
+  // and connects client_ to it.
+  void StartWithConfig(const ServerConfig& config) {
     absl::StatusOr<std::unique_ptr<BlendSegServer>> server =
         BlendSegServer::Start(config, holding_.runner());
     ASSERT_THAT(server, IsOk());
@@ -563,16 +569,7 @@ TEST_F(MemoryGuardServerTest, DracoHeaderBeyondTheLimitsIsRefusedBeforeDecoding)
   config.max_faces = 1000;
   config.max_vertices = 600;
   config.max_memory_bytes = uint64_t{1} << 30;
-  absl::StatusOr<std::unique_ptr<BlendSegServer>> server =
-      BlendSegServer::Start(config, holding_.runner());
-  ASSERT_THAT(server, IsOk());
-  server_ = *std::move(server);
-  client::ConnectionOptions options;
-  options.target = absl::StrCat("127.0.0.1:", server_->port());
-  options.timeout = kWaitLimit;
-  absl::StatusOr<std::unique_ptr<client::Client>> c = client::Client::Connect(options);
-  ASSERT_THAT(c, IsOk());
-  client_ = *std::move(c);
+  ASSERT_NO_FATAL_FAILURE(StartWithConfig(config));
 
   const Mesh mesh = MakeSubdividedCube(4);  // 192 faces, 98 vertices
   v1::SegmentRequest request;

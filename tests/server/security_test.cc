@@ -473,8 +473,9 @@ TEST_F(SecureServerTest, ReflectionStaysOpenAndUnknownMethodsNeedAToken) {
       server_->port(), "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo");
   EXPECT_TRUE(status.ok()) << status.error_message();
   EXPECT_THAT(bytes, HasSubstr(v1::BlendSegService::service_full_name()));
-  // A method no one serves is refused for want of a token, not reported
-  // UNIMPLEMENTED: the open list is explicit.
+  // A method no one serves is refused for want of a token rather than
+  // answered with the status for an unknown method: the open list is
+  // explicit.
   std::tie(status, bytes) =
       ReflectionListServices(server_->port(), "/grpc.reflection.v1alpha.Other/Info");
   EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAUTHENTICATED);

@@ -25,6 +25,7 @@
 #include "server/metrics_scrape.h"
 #include "server/server.h"
 #include "server/test_support.h"
+#include "testing/loopback.h"
 #include "testing/status_matchers.h"
 
 namespace blendseg::server {
@@ -60,10 +61,8 @@ std::unique_ptr<BlendSegServer> StartServer(const ServerConfig& config, SegmentR
 }
 
 std::unique_ptr<client::Client> Connect(int port) {
-  client::ConnectionOptions options;
-  options.target = absl::StrCat("127.0.0.1:", port);
-  options.timeout = kWaitLimit;
-  absl::StatusOr<std::unique_ptr<client::Client>> c = client::Client::Connect(options);
+  absl::StatusOr<std::unique_ptr<client::Client>> c =
+      ::blendseg::testing::ConnectTo(absl::StrCat("127.0.0.1:", port));
   EXPECT_THAT(c, IsOk());
   return c.ok() ? *std::move(c) : nullptr;
 }
